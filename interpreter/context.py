@@ -52,6 +52,9 @@ class RunContext:
     solved: dict[str, Any] = field(default_factory=dict)  # initial states solved before the run
     emit: Any = None  # (vehicle, et, x relative to the propagator's centre) -> None: set by the runner
     aim_bias: dict[tuple[str, str], np.ndarray] = field(default_factory=dict)  # (vehicle, body) -> dμ imparted
+    # what a guidance law leaves, by event name, for a later event of the run (TN D-6461: the fixed-angle
+    # midcourse's calibration and Δr, the first approach maneuver's D_1 and calibration members)
+    law_state: dict[str, dict[str, Any]] = field(default_factory=dict)
 
     def emit_state(self, vehicle: str, et: float, x: np.ndarray) -> None:
         """Record the state of another vehicle (a released probe)."""

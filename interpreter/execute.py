@@ -8,6 +8,7 @@ from pathlib import Path
 import numpy as np
 
 from mis.interpreter.context import Failure, RunContext, Vehicle
+from mis.interpreter.generalized import ActualLayer
 from mis.interpreter.graph import build
 from mis.interpreter.handlers.zero_iterate import solve_initial_states
 from mis.interpreter.model.scenario import Scenario
@@ -71,6 +72,11 @@ def run(s: Scenario, mode: str, out: Path | None, recorders: list[Recorder] | No
                      make_propagator=make_propagator, solved=solved)
     if mode in ("covariance", "simulate"):
         ctx.nav = CovarianceLayer(s, graph, env, make_propagator)
+    if mode == "covariance" and actual_world(s) is not None:  # generalized covariance (STEAP ch. 8)
+        try:
+            ctx.nav.actual = ActualLayer(ctx.nav, s, env)
+        except Failure as e:
+            return failed_before_start(s, mode, e, recs)
     if mode == "simulate":
         ctx.seed, ctx.sample_index = seed, index
         ctx.sample = SampleLayer(ctx.nav, np.random.default_rng([seed, index]),

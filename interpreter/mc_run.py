@@ -60,7 +60,7 @@ def sample(job: Job, index: int) -> dict[str, Any]:
 
 
 KEEP = ("name", "kind", "et", "utc", "dv_m_s", "dv_km_s", "fuel_kg", "burn_s", "mass_kg", "bplane", "elements",
-        "target_errors", "skipped")
+        "target_errors", "skipped", "perilune")
 
 
 def _compact(e: dict[str, Any]) -> dict[str, Any]:

@@ -6,7 +6,9 @@ plan, and what happens to them between and at measurements.
   columns for dynamic parameters (body GMs) are found by central differences of the
   propagation, as STEAP does (5.34); plus the dynamic noise Q of (5.23).
 - At a measurement: P_K is updated by the scenario's estimator; P_C never is (7.3).
-- Guidance events change P_K and P_C (steap-overview §6); that arrives with the guidance laws.
+- Guidance events change P_K and P_C (steap-overview §6; interpreter/handlers/guidance.py).
+- With a `world actual`, `actual` (interpreter/generalized.py) carries the actual statistics of the
+  same filter's estimation error alongside (STEAP ch. 8), through the same Φ_A, H_A and gains.
 """
 
 from __future__ import annotations
@@ -157,25 +159,27 @@ class CovarianceLayer:
         self.plan = plan(s, graph, env)
         self.next = 0  # index of the next planned measurement
         self.noise = next((w.dynamic_noise for w in s.worlds if w.name == "assumed" and w.dynamic_noise), None)
-        self.perturbed = self._perturbed(env, make_propagator)
+        self.env, self.make_propagator = env, make_propagator
+        self.perturbed: dict[str, tuple[Any, Any, float]] = {}
+        for p in self.params:
+            if p.dynamic and p.name in self.layout.names:
+                self.perturb(p.name, p.body)
         self.p_control: Any = None
         self.counts = {"processed": 0, "skipped": 0}
+        self.actual: Any = None  # generalized.ActualLayer, with a `world actual` in covariance mode
 
-    def _perturbed(self, env: Environment, make_propagator) -> dict[str, tuple[Any, Any, float]]:
-        """For each dynamic parameter, propagators with the GM moved by ±δ (central differences)."""
-        out = {}
-        for p in self.params:
-            if not p.dynamic or p.name not in self.layout.names:
-                continue
-            gm = env.gm(p.body)
-            delta = max(gm * 1e-7, 1e-9)
-            pair = []
-            for sign in (1.0, -1.0):
-                e = Environment(env.ephemeris, {**env.gm_values, p.body: env.gm_values.get(p.body, gm) + sign * delta},
-                                env.gm_scales, env.radii, env.soi_radii)
-                pair.append(make_propagator(e))
-            out[p.name] = (pair[0], pair[1], delta)
-        return out
+    def perturb(self, name: str, body: str) -> None:
+        """Propagators with the GM of `body` moved by ±δ, for the Θ column of `name` (central
+        differences of the propagation, STEAP (5.34))."""
+        env = self.env
+        gm = env.gm(body)
+        delta = max(gm * 1e-7, 1e-9)
+        pair = []
+        for sign in (1.0, -1.0):
+            e = Environment(env.ephemeris, {**env.gm_values, body: env.gm_values.get(body, gm) + sign * delta},
+                            env.gm_scales, env.radii, env.soi_radii)
+            pair.append(self.make_propagator(e))
+        self.perturbed[name] = (pair[0], pair[1], delta)
 
     # -- state of the layer
     def start(self, p_state: np.ndarray) -> None:
@@ -187,6 +191,8 @@ class CovarianceLayer:
             p0[i, i] = sig[name] ** 2
         self.filter.start(p0, self.layout)
         self.p_control = p0.copy()
+        if self.actual is not None:
+            self.actual.start(p_state)
 
     @property
     def started(self) -> bool:
@@ -208,20 +214,28 @@ class CovarianceLayer:
             self.next += 1
 
     # -- between stops
-    def transition(self, t0: float, x0: np.ndarray, t1: float, phi: np.ndarray) -> np.ndarray:
-        """Φ_A over [t0, t1]: Φ and the Θ columns of the dynamic parameters (central differences)."""
-        thetas: dict[str, np.ndarray] = {}
+    def thetas(self, t0: float, x0: np.ndarray, t1: float) -> dict[str, np.ndarray]:
+        """Θ = d x(t1)/d GM over [t0, t1] of every perturbed parameter (central differences)."""
+        out: dict[str, np.ndarray] = {}
         for name, (plus, minus, delta) in self.perturbed.items():
             xp = plus.propagate(t0, x0, t1).x1
             xm = minus.propagate(t0, x0, t1).x1
-            thetas[name] = (xp - xm) / (2 * delta)
-        lay = self.layout
+            out[name] = (xp - xm) / (2 * delta)
+        return out
+
+    @staticmethod
+    def augmented(lay: estimation.Layout, phi: np.ndarray, thetas: dict[str, np.ndarray]) -> np.ndarray:
+        """Φ_A of a layout from Φ and the Θ columns by name (measurement parameters have none)."""
 
         def block(names: tuple[str, ...]) -> np.ndarray | None:
             cols = [thetas.get(n, np.zeros(6)) for n in names]
             return np.column_stack(cols) if cols else None
 
-        return lay.transition(phi, block(lay.solve_for), block(lay.dynamic_consider), None)
+        return lay.transition(phi, block(lay.solve_for), block(lay.dynamic_consider), block(lay.ignore))
+
+    def transition(self, t0: float, x0: np.ndarray, t1: float, phi: np.ndarray) -> np.ndarray:
+        """Φ_A over [t0, t1]: Φ and the Θ columns of the dynamic parameters (central differences)."""
+        return self.augmented(self.layout, phi, self.thetas(t0, x0, t1))
 
     def static_time(self, t: TimeSpec) -> float | None:
         return _static_time(t, self.graph)
@@ -230,12 +244,15 @@ class CovarianceLayer:
         """Predict P_K and P_C over [t0, t1]; returns the augmented STM used."""
         if not self.started or t1 == t0:
             return None
-        phi_a = self.transition(t0, x0, t1, phi)
+        thetas = self.thetas(t0, x0, t1)
+        phi_a = self.augmented(self.layout, phi, thetas)
         q_a = None
         if self.noise is not None:
             q_a = self.layout.noise(estimation.dynamic_noise(self.noise, abs(t1 - t0)))
         self.filter.predict(phi_a, q_a)
         self.p_control = np.asarray(estimation.predict(self.p_control, phi_a, q_a))
+        if self.actual is not None:
+            self.actual.advance(t0, x0, t1, self.augmented(self.actual.layout, phi, thetas))
         return phi_a
 
     # -- at a measurement epoch
@@ -273,6 +290,8 @@ class CovarianceLayer:
         except (estimation.SingularInnovationError, estimation.CovarianceError) as e:
             raise NavigationError(f"{obs.kind} from {obs.site} at {et_to_iso(et)}: {e}", et, item.schedule) from None
         self.counts["processed"] += 1
+        if self.actual is not None:
+            self.actual.update(item, obs, gain)
         record = {"et": et, "utc": et_to_iso(et), "schedule": item.schedule, "kind": obs.kind, "site": obs.site,
                   "value": obs.value, "sigma": obs.sigma, "sigma_predicted": math.sqrt(max(j, 0.0))}
         return record, h_a, j, gain
@@ -291,6 +310,8 @@ class CovarianceLayer:
         if self.layout.n > 6:
             out["parameters"] = {name: float(math.sqrt(max(p[i, i], 0.0)))
                                  for i, name in enumerate(self.layout.names) if i >= 6}
+        if self.actual is not None and self.actual.started:
+            out.update(self.actual.record())
         return out
 
     def predicted(self, phi: np.ndarray, t0: float, x0: np.ndarray, t1: float) -> tuple[np.ndarray, np.ndarray]:
@@ -302,3 +323,9 @@ class CovarianceLayer:
         pk = phi_a @ self.knowledge() @ phi_a.T + (0 if q_a is None else q_a)
         pc = phi_a @ np.asarray(self.p_control) @ phi_a.T + (0 if q_a is None else q_a)
         return pk[:6, :6], pc[:6, :6]
+
+    def predicted_actual(self, phi: np.ndarray, t0: float, x0: np.ndarray,
+                         t1: float) -> tuple[np.ndarray, np.ndarray]:
+        """The actual second moment E[x̃ x̃ᵀ] (6x6) and mean E[x̃] (6) propagated to t1 without data."""
+        phi_a = self.augmented(self.actual.layout, phi, self.thetas(t0, x0, t1))
+        return self.actual.predicted(t0, x0, t1, phi_a)

@@ -20,6 +20,7 @@ import numpy as np
 
 from mis.interpreter.context import Failure, RunContext, Vehicle, vehicle_elements
 from mis.interpreter.diagnostics import Diagnostic
+from mis.interpreter.generalized import refusals
 from mis.interpreter.graph import EventGraph, Node
 from mis.interpreter.handlers import HANDLERS
 from mis.interpreter.model.scenario import Scenario
@@ -82,6 +83,7 @@ def unsupported(s: Scenario, mode: str) -> list[Diagnostic]:
             if e.kind == "quasi_linear":
                 out.append(Diagnostic(f"quasi_linear '{e.name}' needs simulate mode (--mode simulate)", e.span_of(),
                                       code="unsupported"))
+    out.extend(refusals(s, mode))
     for e in s.events:
         if e.kind not in HANDLERS:
             out.append(Diagnostic(f"event kind '{e.kind}' ({e.name}) is not supported by the runner yet",
@@ -289,7 +291,12 @@ class Runner:
             before = None if v.x is None else v.x.copy()
             if node.et is not None and node.kind != "initial":
                 v.et = node.et
+            actual = self.ctx.nav.actual if self.ctx.nav is not None else None
+            if actual is not None:
+                actual.event = node
             data = HANDLERS[node.kind](self.ctx, node)
+            if actual is not None:
+                actual.after_event(self.ctx, node, data, before)
             self.done.add(node.name)
             node.executed = True
             record = {"name": node.name, "kind": node.kind, "et": v.et, "utc": et_to_iso(v.et), **data}
@@ -312,6 +319,10 @@ class Runner:
                 "estimator": self.ctx.scenario.mission.estimator.plugin, "parameters": list(nav.layout.names[6:]),
                 "measurements_processed": nav.counts["processed"], "measurements_skipped": nav.counts["skipped"],
             }
+            if nav.actual is not None and nav.actual.started and nav.started:
+                self.result.navigation["actual"] = {  # the final statistics, assumed and actual
+                    "et": v.et, "utc": et_to_iso(v.et), "assumed": nav.state_sigmas(),
+                    "actual": nav.actual.sigmas()}
         if self.ctx.sample is not None and v.x is not None and self.ctx.sample.x_actual is not None:
             self.result.simulation = simulation_summary(self.ctx, v)
         if v.x is not None:

@@ -9,6 +9,7 @@ from pathlib import Path
 from mis.interpreter.diagnostics import Diagnostic, Source, has_errors
 from mis.interpreter.graph import EventGraph, build
 from mis.interpreter.load import Loaded, load_json, load_text
+from mis.interpreter.opm_state import folder_of, resolve
 
 
 @dataclass
@@ -45,12 +46,23 @@ def read_source(path: Path) -> tuple[Source | None, list[Diagnostic]]:
 
 
 def check_text(text: str, path: str = "<input>", json_form: bool = False) -> Checked:
+    """The diagnostics of a scenario's text; `path` is its file, whose folder the files the
+    scenario names (`state opm "x.opm"`) are relative to (for `<input>`: the current directory)."""
     source = Source(text, path)
-    loaded = load_json(text) if json_form else load_text(text)
+    return finish(source, load_json(text) if json_form else load_text(text))
+
+
+def finish(source: Source, loaded: Loaded) -> Checked:
+    """The steps after loading: the files the scenario names are read (interpreter/opm_state.py),
+    then the event graph is built."""
     diags = list(loaded.diagnostics)
     graph = None
     if loaded.scenario is not None:
-        graph = build(loaded.scenario, loaded.scenario.mission.epoch.et)
+        scenario, found = resolve(loaded.scenario, folder_of(source.path))
+        if found or scenario is not loaded.scenario:
+            loaded = Loaded(scenario, [*loaded.diagnostics, *found], loaded.document)
+            diags.extend(found)
+        graph = build(scenario, scenario.mission.epoch.et)
         diags.extend(graph.diagnostics)
     diags.sort(key=lambda d: (d.span.line, d.span.column) if d.span else (0, 0))
     return Checked(source, loaded, graph, diags)

@@ -66,6 +66,56 @@ def execution_model(e: ExecutionErrors | None) -> ExecutionErrorModel | None:
                                tuple(float(c) for c in bplane.ecliptic_pole_icrf()))
 
 
+def actual_noise_sigma(world: World | None, ident: str, sigma: float) -> float:
+    """The actual world's 1-sigma noise of measurement `ident`, whose assumed 1-sigma is `sigma`:
+    times the world's `noise_scale` (simulate mode and the generalized covariance both ask here)."""
+    return sigma * (world.noise_scale if world is not None else 1.0)
+
+
+def unmodeled_intervals(world: World | None, static_time: Any) -> list[tuple[float, float, np.ndarray]]:
+    """The unmodeled accelerations of the actual world: (from, until, a); a time that is not known
+    before the run (`static_time` gives None) leaves that end open."""
+    if world is None:
+        return []
+    out = []
+    for u in world.unmodeled_accel:
+        lo = static_time(u.from_) if u.from_ is not None else None
+        hi = static_time(u.until) if u.until is not None else None
+        out.append((-math.inf if lo is None else lo, math.inf if hi is None else hi, np.array(u.accel)))
+    return out
+
+
+def free_space_pieces(t0: float, t1: float,
+                      active: list[tuple[float, float, np.ndarray]]) -> list[tuple[float, float]]:
+    """[t0, t1] cut where an unmodeled acceleration starts or stops, and where one acts into pieces
+    of at most FREE_SPACE_STEP (DYNOS's free-space integral holds over a short piece)."""
+    if t1 <= t0:
+        return [(t0, t1)]
+    cuts = sorted({t0, t1, *(c for lo, hi, _ in active for c in (lo, hi) if t0 < c < t1)})
+    out = []
+    for a, b in itertools.pairwise(cuts):
+        n = 1
+        if any(lo < b and a < hi for lo, hi, _ in active):
+            n = max(1, math.ceil((b - a) / FREE_SPACE_STEP - 1e-9))
+        ends = [a + (b - a) * k / n for k in range(n)] + [b]  # the last piece ends at b exactly
+        out.extend(itertools.pairwise(ends))
+    return out
+
+
+def dynos(t0: float, t1: float, active: list[tuple[float, float, np.ndarray]]) -> np.ndarray:
+    """DYNOS over [t0, t1] from ω = 0: ω_r = a Δt²/2 (+ the velocity gained carried on to t1),
+    ω_v = a Δt, for each constant a acting in the piece."""
+    out = np.zeros(6)
+    for lo, hi, acc in active:
+        a, b = max(t0, lo), min(t1, hi)
+        if b <= a:
+            continue
+        dt, rest = b - a, t1 - b
+        out[:3] += 0.5 * acc * dt * dt + acc * dt * rest
+        out[3:] += acc * dt
+    return out
+
+
 @dataclass
 class SampleLayer:
     """The actual state, the estimate and the records of one simulated sample."""
@@ -119,44 +169,13 @@ class SampleLayer:
         self.x_actual = x
 
     def _intervals(self) -> list[tuple[float, float, np.ndarray]]:
-        """The unmodeled accelerations of the actual world: (from, until, a)."""
-        if self.world is None:
-            return []
-        out = []
-        for u in self.world.unmodeled_accel:
-            lo = self.nav.static_time(u.from_) if u.from_ is not None else None
-            hi = self.nav.static_time(u.until) if u.until is not None else None
-            out.append((-math.inf if lo is None else lo, math.inf if hi is None else hi, np.array(u.accel)))
-        return out
+        return unmodeled_intervals(self.world, self.nav.static_time)
 
     def _pieces(self, t0: float, t1: float) -> list[tuple[float, float]]:
-        """[t0, t1] cut where an unmodeled acceleration starts or stops, and where one acts into
-        pieces of at most FREE_SPACE_STEP (DYNOS's free-space integral holds over a short piece)."""
-        if t1 <= t0:
-            return [(t0, t1)]
-        active = self._intervals()
-        cuts = sorted({t0, t1, *(c for lo, hi, _ in active for c in (lo, hi) if t0 < c < t1)})
-        out = []
-        for a, b in itertools.pairwise(cuts):
-            n = 1
-            if any(lo < b and a < hi for lo, hi, _ in active):
-                n = max(1, math.ceil((b - a) / FREE_SPACE_STEP - 1e-9))
-            ends = [a + (b - a) * k / n for k in range(n)] + [b]  # the last piece ends at b exactly
-            out.extend(itertools.pairwise(ends))
-        return out
+        return free_space_pieces(t0, t1, self._intervals())
 
     def _unmodeled(self, t0: float, t1: float) -> np.ndarray:
-        """DYNOS over [t0, t1] from ω = 0: ω_r = a Δt²/2 (+ the velocity gained carried on to t1),
-        ω_v = a Δt, for each constant a acting in the piece."""
-        out = np.zeros(6)
-        for lo, hi, acc in self._intervals():
-            a, b = max(t0, lo), min(t1, hi)
-            if b <= a:
-                continue
-            dt, rest = b - a, t1 - b
-            out[:3] += 0.5 * acc * dt * dt + acc * dt * rest
-            out[3:] += acc * dt
-        return out
+        return dynos(t0, t1, self._intervals())
 
     # -- measurements
     def observe(self, item: Any, obs: Any, et: float, x_actual_earth: np.ndarray) -> float | None:
@@ -165,7 +184,8 @@ class SampleLayer:
         if isinstance(actual, str):
             return None
         bias = self.biases.get(item.plugin.bias_parameter, 0.0) if item.plugin.bias_parameter else 0.0
-        return actual.value + bias + float(self.rng.normal(0.0, actual.sigma))
+        sigma = actual_noise_sigma(self.world, item.ident, actual.sigma)
+        return actual.value + bias + float(self.rng.normal(0.0, sigma))
 
     def update(self, et: float, item: Any, obs: Any, y: float, h_a: np.ndarray, j: float,
                gain: np.ndarray) -> dict[str, Any]:

@@ -8,11 +8,10 @@ from dataclasses import dataclass, field
 
 from mis.interpreter.diagnostics import Diagnostic, Source
 from mis.interpreter.graph import EventGraph
-from mis.interpreter.graph import build as build_graph
 from mis.interpreter.load import Loaded, _dedupe, _validate, _Where, load_text
 from mis.interpreter.lower import Lowering
 from mis.interpreter.model.scenario import Scenario
-from mis.interpreter.session import Checked, check_text
+from mis.interpreter.session import Checked, check_text, finish
 from mis.interpreter.syntax import Document, parse
 from mis.lsp.incremental import IncrementalParser
 from mis.lsp.index import Index, build
@@ -79,10 +78,4 @@ def check_document(text: str, path: str, document: Document) -> Checked:
         scenario = _validate(data, _Where(lowering.spans, lowering.failed, lowering.units), diags)
         diags.sort(key=lambda d: (d.span.line, d.span.column) if d.span else (0, 0))
         loaded = Loaded(scenario, _dedupe(diags), document)
-    diags = list(loaded.diagnostics)
-    graph = None
-    if loaded.scenario is not None:
-        graph = build_graph(loaded.scenario, loaded.scenario.mission.epoch.et)
-        diags.extend(graph.diagnostics)
-    diags.sort(key=lambda d: (d.span.line, d.span.column) if d.span else (0, 0))
-    return Checked(Source(text, path), loaded, graph, diags)
+    return finish(Source(text, path), loaded)

@@ -284,15 +284,23 @@ class ApproachCalibration:
 
 
 def calibrate_approach(x_nominal_rel, members_rel, star_hat, mu: float, r_pn: float, lam: float = math.pi / 2,
-                       degree: int = 1) -> ApproachCalibration:
-    """Fair r_p and V_p against D [A1] over members' states (n x 6, relative to the Moon, same epoch)."""
+                       degree: int = 1, *, far: bool = False, perilunes=None) -> ApproachCalibration:
+    """Fair r_p and V_p against D over members' states (n x 6, relative to the Moon, same epoch). D by
+    [A1] (with the range), or by [A2] with `far`, as an onboard rule without a range computes it. r_p,
+    V_p of each member's conic, or `perilunes` (n x 2: r_p, V_p; e.g. flown to closest approach in
+    the full dynamics, as the report's trajectories were)."""
     xn = np.asarray(x_nominal_rel, float)
     s = np.asarray(star_hat, float) / np.linalg.norm(star_hat)
     r_ln, th_n = float(np.linalg.norm(xn[:3])), star_angle(xn, s)
+    members = np.atleast_2d(np.asarray(members_rel, float))
+    given = None if perilunes is None else np.atleast_2d(np.asarray(perilunes, float))
     ds, rps, vps = [], [], []
-    for x in np.atleast_2d(np.asarray(members_rel, float)):
-        ds.append(star_deviation(float(np.linalg.norm(x[:3])), star_angle(x, s), r_ln, th_n))
-        r_p, v_p, _ = perilune(x, mu)
+    for k, x in enumerate(members):
+        if far:
+            ds.append(star_deviation_far(r_ln, star_angle(x, s), th_n))
+        else:
+            ds.append(star_deviation(float(np.linalg.norm(x[:3])), star_angle(x, s), r_ln, th_n))
+        r_p, v_p = (perilune(x, mu)[:2] if given is None else (float(given[k, 0]), float(given[k, 1])))
         rps.append(r_p)
         vps.append(v_p)
     ds, rps, vps = np.array(ds), np.array(rps), np.array(vps)

@@ -27,7 +27,7 @@ from mis.interpreter.model.scenario import (
     PredictEvent,
 )
 from mis.interpreter.model.types import TimeSpec
-from mis.stdlib import conics, frames, injection, reports
+from mis.stdlib import bplane, conics, frames, injection, reports
 from mis.stdlib.burns import (
     Engine,
     coast,
@@ -85,6 +85,8 @@ def handle_initial(ctx: RunContext, node: Node) -> dict[str, Any]:
         ctx.nav.start(np.array(e.covariance.matrix()))
         ctx.nav.skip_before(v.et)
         out["covariance"] = ctx.nav.state_sigmas()
+        if ctx.nav.actual is not None and ctx.nav.actual.started:
+            out["covariance"]["actual"] = ctx.nav.actual.sigmas()
         if ctx.sample is not None:
             out["actual"] = ctx.sample.start(v.et, v.x, np.array(e.covariance.matrix()))
     return out
@@ -229,10 +231,28 @@ def handle_predict(ctx: RunContext, node: Node) -> dict[str, Any]:
         v = ctx.vehicle
         pk, pc = ctx.nav.predicted(phi, v.et, v.x, et)
         out["covariance"] = {**ctx.nav.state_sigmas(pk), "control": ctx.nav.state_sigmas(pc)}
+        actual = ctx.nav.actual if ctx.nav.actual is not None and ctx.nav.actual.started else None
+        if actual is not None:  # STEAP §8.2.2: a prediction propagates the actual moments too
+            p_actual, mean = ctx.nav.predicted_actual(phi, v.et, v.x, et)
+            out["covariance"]["actual"] = actual.sigmas(p_actual, mean)
         if record is not None:
             record.update(bplane_sigmas(ctx, body, et, x, e.pole, pk))
             record["control"] = bplane_sigmas(ctx, body, et, x, e.pole, pc)
+            if actual is not None:
+                record["actual"] = actual_bplane(ctx, body, et, x, e.pole, p_actual, mean)
     return out
+
+
+def actual_bplane(ctx: RunContext, body: str, et: float, x: np.ndarray, pole: str, p_actual: np.ndarray,
+                  mean: np.ndarray) -> dict[str, Any]:
+    """The B-plane of the actual second moment (its root-mean-square sigmas and ellipse) and the mean
+    error of B·T, B·R, LTOF and C3 (J E[x̃] with the analytic Jacobian)."""
+    rel = ctx.shift(x, et, ctx.propagator.center, body)
+    k = bplane.ecliptic_pole_icrf() if pole == "ecliptic" else frames.pole(body, et)
+    _, jac = bplane.bplane_jacobian(rel, ctx.env.gm(body), k)
+    m = jac @ mean
+    return {**bplane_sigmas(ctx, body, et, x, pole, p_actual), "mean_bdt_km": float(m[0]),
+            "mean_bdr_km": float(m[1]), "mean_ltof_s": float(m[2]), "mean_c3_km2_s2": float(m[3])}
 
 
 def handle_eigen(ctx: RunContext, node: Node) -> dict[str, Any]:
@@ -248,8 +268,11 @@ def handle_eigen(ctx: RunContext, node: Node) -> dict[str, Any]:
                             "axes_icrf": np.asarray(ell.axes).T.tolist()}
                 for name, ell in (("position_km", pos), ("velocity_km_s", vel))}
 
-    return {"sigma_level": e.sigma, "knowledge": ellipsoids(ctx.nav.knowledge()[:6, :6]),
-            "control": ellipsoids(np.asarray(ctx.nav.p_control)[:6, :6])}
+    out = {"sigma_level": e.sigma, "knowledge": ellipsoids(ctx.nav.knowledge()[:6, :6]),
+           "control": ellipsoids(np.asarray(ctx.nav.p_control)[:6, :6])}
+    if ctx.nav.actual is not None and ctx.nav.actual.started:  # STEAP §8.2.2: of the actual moments too
+        out["actual"] = {**ellipsoids(ctx.nav.actual.moment()[:6, :6]), **ctx.nav.actual.sigmas()}
+    return out
 
 
 def handle_quasi_linear(ctx: RunContext, node: Node) -> dict[str, Any]:
@@ -265,6 +288,8 @@ def handle_terminate(ctx: RunContext, node: Node) -> dict[str, Any]:
     out: dict[str, Any] = {"elements": vehicle_elements(ctx, ctx.vehicle)}
     if ctx.nav is not None and ctx.nav.started:
         out["covariance"] = ctx.nav.state_sigmas()
+        if ctx.nav.actual is not None and ctx.nav.actual.started:
+            out["covariance"]["actual"] = ctx.nav.actual.sigmas()
     if ctx.sample is not None and ctx.sample.x_actual is not None:
         out["simulation"] = ctx.sample.deviations(ctx.vehicle.x)
     return out

@@ -57,6 +57,8 @@ def apply_impulse(ctx: RunContext, dv: np.ndarray, *, isp: float | None = None, 
         out["burn_s"] = float(engine.burn_time(v.mass, float(np.linalg.norm(dv))))
     if ctx.sample is not None and ctx.sample.x_actual is not None:  # the actual world: with execution errors
         out.update(ctx.sample.impulse(dv, None))
+    elif ctx.nav is not None and ctx.nav.actual is not None:  # their statistics (generalized covariance)
+        ctx.nav.actual.impulse(dv)
     v.x = v.x.copy()
     v.x[3:] += dv
     if v.mass is not None:

@@ -25,7 +25,7 @@ import numpy as np
 from mis.interpreter.context import Failure, RunContext, vehicle_elements
 from mis.interpreter.graph import Node
 from mis.interpreter.handlers.burns import apply_impulse, engine_isp, engine_model, schedule_burn
-from mis.interpreter.handlers.fixed_angle import fixed_angle_correction
+from mis.interpreter.handlers.fixed_angle import fixed_angle_approach_correction, fixed_angle_correction
 from mis.interpreter.handlers.targeting import static_time
 from mis.interpreter.model.scenario import MidcourseEvent, Target
 from mis.interpreter.simulation import execution_model
@@ -36,7 +36,8 @@ from mis.stdlib.propagators.base import EventSpec, PropagationError
 from mis.stdlib.timescales import et_to_iso
 
 LINEAR = {"fta": "fta", "b_plane_2": "2vbp", "b_plane_3": "3vbp"}
-EQUIVALENT = {"minimum_fuel": "2vbp", "fixed_time_of_arrival": "fta", "fixed_angle": "fta"}  # else 3vbp
+EQUIVALENT = {"minimum_fuel": "2vbp", "fixed_time_of_arrival": "fta", "fixed_angle": "fta",
+              "fixed_angle_approach": "fta"}  # else 3vbp
 NEGLIGIBLE_DV = 1e-6  # km/s: a convex impulse below 1 mm/s is the solver's round-off, not a burn
 QUANTITIES = {"fta": ("x_ca_km", "y_ca_km", "z_ca_km"), "2vbp": ("bdt_km", "bdr_km"),
               "3vbp": ("bdt_km", "bdr_km", "t_si_s")}
@@ -175,6 +176,9 @@ def handle_midcourse(ctx: RunContext, node: Node) -> dict[str, Any]:
         dv = policy.dv(sample.reference_deviations(v.x)[1]) if sample is not None else np.zeros(3)
     elif name == "fixed_angle":  # TN D-6461's onboard rule (handlers/fixed_angle.py)
         out.update(fixed_angle_correction(ctx, e))
+        dv = np.array(out.pop("dv_km_s"))
+    elif name == "fixed_angle_approach":  # TN D-6461's approach guidance (handlers/fixed_angle.py)
+        out.update(fixed_angle_approach_correction(ctx, e))
         dv = np.array(out.pop("dv_km_s"))
     elif name == "convex_multi_impulse":
         dv, later = _convex(ctx, e, x_law, out)

@@ -211,6 +211,8 @@ class World(MisModel):
     dynamic_noise: Vec3AccelPSD | None = Field(None, description="K1, K2, K3 of STEAP (5.23).")
     initial_covariance: Covariance | None = Field(None, description="Injection error statistics of this world.")
     execution: ExecutionErrors | None = Field(None, description="Execution errors of this world.")
+    noise_scale: float = Field(1.0, gt=0, description="Every measurement's 1-sigma noise in this world: the "
+                               "assumed one times this factor (actual world only).")
 
 
 class Station(MisModel):
@@ -400,7 +402,17 @@ class LunarZeroIterateState(MisModel):
                                             "mission's propagator.")
 
 
-StateSpec = Annotated[Union[CartesianState, KeplerianState, InjectionState, LunarZeroIterateState],
+class OpmState(MisModel):
+    """The state vector of a CCSDS Orbit Parameter Message (OPM, CCSDS 502.0-B-3, KVN), and its
+    covariance when the event gives none. The file is read when the scenario is checked or loaded
+    (interpreter/opm_state.py): the model that is run holds it as a `cartesian` state."""
+
+    positional: ClassVar = ("representation", "file")
+    representation: Literal["opm"]
+    file: str = Field(min_length=1, description="The OPM file, relative to the scenario's folder.")
+
+
+StateSpec = Annotated[Union[CartesianState, KeplerianState, InjectionState, LunarZeroIterateState, OpmState],
                       Field(discriminator="representation")]
 
 
@@ -408,7 +420,8 @@ class InitialEvent(EventBase):
     """The initial state of a vehicle (injection), with its covariance."""
 
     kind: Literal["initial"] = "initial"
-    state: StateSpec = Field(description="`state cartesian|keplerian|injection FRAME CENTER { ... }`.")
+    state: StateSpec = Field(description="`state cartesian|keplerian|injection FRAME CENTER { ... }`, "
+                             "`state lunar_zero_iterate { ... }` or `state opm \"FILE\"`.")
     covariance: Covariance | None = Field(None, description="Initial (assumed) state covariance.")
     mass: Mass | None = Field(None, gt=0, description="Mass at this event (default: the spacecraft's).")
 

@@ -42,6 +42,7 @@ EVENT: dict[str, Any] = {
     "required": ["name", "kind", "et", "utc"],
 }
 
+_VEC6 = {"type": "array", "items": {"type": "number"}, "minItems": 6, "maxItems": 6}
 _MATRIX6 = {"type": "array", "items": {"type": "array", "items": {"type": "number"}, "minItems": 6, "maxItems": 6},
             "minItems": 6, "maxItems": 6}
 
@@ -49,7 +50,10 @@ COVARIANCE: dict[str, Any] = {
     "$schema": "https://json-schema.org/draft/2020-12/schema",
     "title": "mis.Covariance",
     "description": "The knowledge covariance P (km, km/s) of a vehicle's state, its 1-sigma values, the "
-                   "control covariance P_control, and the 1-sigma of the augmented parameters.",
+                   "control covariance P_control, and the 1-sigma of the augmented parameters; with a "
+                   "`world actual`, the actual second moment P_actual = E[x~ x~^T] and mean mean_actual = "
+                   "E[x~] of the filter's estimation error x~ = x^ - x and their root-mean-square sigmas "
+                   "(generalized covariance, STEAP ch. 8).",
     "type": "object",
     "properties": {
         "et": {"type": "number"},
@@ -61,6 +65,12 @@ COVARIANCE: dict[str, Any] = {
         "sigma_rss_r_km": {"type": "number"},
         "sigma_rss_v_km_s": {"type": "number"},
         "parameters": {"type": "object", "additionalProperties": {"type": "number"}},
+        "P_actual": _MATRIX6,
+        "mean_actual": _VEC6,
+        "sigma_actual_r_km": _VEC3,
+        "sigma_actual_v_km_s": _VEC3,
+        "sigma_rss_actual_r_km": {"type": "number"},
+        "sigma_rss_actual_v_km_s": {"type": "number"},
     },
     "required": ["et", "utc", "P", "sigma_r_km", "sigma_v_km_s"],
 }

@@ -9,11 +9,13 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from mis.interpreter.execute import environment, make_propagator_for, run
+from mis.interpreter.execute import environment, make_propagator_for
 from mis.interpreter.session import check_text
 from mis.stdlib import injection
 from mis.stdlib.guidance import fta_policy
 from mis.stdlib.propagators.base import EventSpec
+
+from scenario_runs import run_text
 
 H = 3600.0
 HEADER = '''mission "fixed angle" {{
@@ -48,15 +50,6 @@ def fixed_angle(fix: str = "9.5 h", extra: str = "samples 100") -> str:
 
 def disperse(dv) -> str:
     return "maneuver injection_error at T0 + 1 s {{ dv [{}, {}, {}] m/s }}\n".format(*dv)
-
-
-def run_text(source: str, mode: str = "nominal", seed: int = 0, ok: bool = True):
-    checked = check_text(source)
-    assert [d.message for d in checked.diagnostics if d.severity == "error"] == []
-    result = run(checked.loaded.scenario, mode, None, [], seed=seed)
-    if ok:
-        assert result.status == "ok", result.failure
-    return result
 
 
 def event(result, name: str = "mc1") -> dict:

@@ -86,7 +86,7 @@ def test_names_where_a_reference_is_expected():
 
 
 def test_choices_discriminators_and_positional_fields():
-    assert labels(HEADER + "initial i at T0 { state | }") == ["cartesian", "keplerian", "injection", "lunar_zero_iterate"]
+    assert labels(HEADER + "initial i at T0 { state | }") == ["cartesian", "keplerian", "injection", "lunar_zero_iterate", "opm"]
     assert labels(HEADER + "initial i at T0 { state cartesian | }") == ["ICRF", "EME2000", "ECLIPJ2000"]
     assert labels(HEADER + "initial i at T0 { state cartesian ICRF | }") == list(BODY_NAMES)
     assert labels(HEADER + "initial i at T0 { state cartesian ICRF Earth { | } }") == ["r", "v"]

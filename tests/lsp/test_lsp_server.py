@@ -139,6 +139,20 @@ async def test_closing_a_document_clears_its_diagnostics(client):
     _versions.pop(uri)
 
 
+async def test_a_missing_opm_file_is_the_diagnostic_of_mis_check(client, tmp_path):
+    text = TWO_BODY.read_text(encoding="utf-8")
+    start = text.index("  state keplerian")
+    text = text[:start] + '  state opm "injection.opm"\n}' + text[text.index("}\n\nmaneuver") + 1 :]
+    path = tmp_path / "opm.mis"
+    path.write_text(text, encoding="utf-8")
+    diags = await open_text(client, uri_of(path), text)
+    assert shown(diags) == expected_diagnostics(text, str(path))
+    (d,) = diags
+    assert d.message.startswith("no such OPM file: injection.opm")
+    assert d.range.start == position_of(text, '"injection.opm"')
+    assert errors_logged(client) == []
+
+
 # ---- completion and hover ----------------------------------------------------------------------------
 
 

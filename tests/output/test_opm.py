@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from mis.interpreter.output.opm import COVARIANCE_KEYS, OpmError, parse_epoch, read_opm
+from mis.stdlib.opm import COVARIANCE_KEYS, OpmError, parse_epoch, read_opm
 
 # laid out as the standard's examples are: header, metadata, state vector, spacecraft, covariance
 GOOD = """CCSDS_OPM_VERS = 3.0

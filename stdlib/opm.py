@@ -1,5 +1,8 @@
 """Reading a CCSDS Orbit Parameter Message (OPM, CCSDS 502.0-B-3), KVN form, for an initial state.
 
+Pure Python (no numpy): `mis check` and the language server read the OPM a scenario names
+(`state opm "x.opm"`, resolved by interpreter/opm_state.py).
+
 `read_opm(text)` returns the state vector and, when given, its covariance:
 `Opm(epoch, time_system, frame, center, r_km, v_km_s, covariance)`. Every problem of the file is
 reported at once in one `OpmError`, each with its line and column.
@@ -26,11 +29,10 @@ the full symmetric 6x6 (tuple of rows) or None.
 
 from __future__ import annotations
 
+import math
 import re
 from dataclasses import dataclass
 from typing import NamedTuple
-
-import numpy as np
 
 from mis.stdlib.bodies import BODIES
 
@@ -261,9 +263,44 @@ def _covariance(values: dict[str, str | float], where: dict[str, tuple[int, int]
     for i in range(6):
         for j in range(i + 1):
             p[i][j] = p[j][i] = float(values[f"C{_AXES[i]}_{_AXES[j]}"])
-    lam = np.linalg.eigvalsh(np.array(p))
+    lam = _eigenvalues(p)
     if lam[0] < -1e-12 * max(abs(lam[-1]), 1e-300):
         _issue(issues, line, column,
                f"the covariance is not positive semi-definite (eigenvalue {lam[0]:.3e})")
         return None
     return tuple(tuple(row) for row in p)
+
+
+def _eigenvalues(m: list[list[float]], sweeps: int = 60) -> list[float]:
+    """The eigenvalues (ascending) of a symmetric matrix by cyclic Jacobi rotations (as
+    mis.stdlib.reports.jacobi_eigen, in plain lists so that reading an OPM needs no numpy)."""
+    a = [row[:] for row in m]
+    n = len(a)
+    norm = math.sqrt(sum(x * x for row in a for x in row))
+    for _ in range(sweeps):
+        if math.sqrt(sum(a[i][j] ** 2 for i in range(n) for j in range(n) if i != j)) <= 1e-15 * norm:
+            break
+        for p in range(n - 1):
+            for q in range(p + 1, n):
+                if a[p][q] == 0.0:
+                    continue
+                zeta = (a[q][q] - a[p][p]) / (2.0 * a[p][q])
+                t = math.copysign(1.0, zeta) / (abs(zeta) + math.hypot(zeta, 1.0))  # the smaller rotation
+                c = 1.0 / math.hypot(t, 1.0)
+                s = t * c
+                for k in range(n):  # a <- a R (columns p, q)
+                    akp, akq = a[k][p], a[k][q]
+                    a[k][p], a[k][q] = c * akp - s * akq, s * akp + c * akq
+                for k in range(n):  # a <- R^T a (rows p, q)
+                    apk, aqk = a[p][k], a[q][k]
+                    a[p][k], a[q][k] = c * apk - s * aqk, s * apk + c * aqk
+    return sorted(a[i][i] for i in range(n))
+
+
+def locate(text: str, keyword: str) -> tuple[int, int] | None:
+    """The line and column (1-based) of a keyword's value in an OPM's text (its first occurrence)."""
+    for n, raw in enumerate(text.splitlines(), start=1):
+        m = _LINE.fullmatch(raw.strip())
+        if m is not None and m["key"].upper() == keyword:
+            return n, len(raw) - len(raw.lstrip()) + 1 + m.start("value")
+    return None

@@ -1,11 +1,17 @@
 """The editor files of lsp/vscode/ against the language: the TextMate grammar is the one
 made from the grammar's own terminals and keywords (mis.lsp.textmate), its expressions
-compile, and the extension's manifest points at files that exist."""
+compile, the extension's manifest points at files that exist, and `npm ci && npm run package`
+builds a .vsix of them."""
 
 from __future__ import annotations
 
 import json
 import re
+import shutil
+import subprocess
+import zipfile
+
+import pytest
 
 from lsp_support import ROOT
 
@@ -55,3 +61,27 @@ def test_the_extension_manifest_points_at_its_files():
     assert "package" in manifest["scripts"]
     config = json.loads((VSCODE / "language-configuration.json").read_text(encoding="utf-8"))
     assert config["comments"]["lineComment"] == "#"
+
+
+def test_npm_ci_and_npm_run_package_build_a_vsix_with_the_client_and_the_grammar(tmp_path):
+    """The documented build (lsp/vscode/README.md), in a copy of the folder: the .vsix holds the
+    compiled client that starts `mis lsp`, the manifest's entry point, and the shipped grammar."""
+    npm = shutil.which("npm")
+    if npm is None or shutil.which("node") is None:
+        pytest.skip("npm/node is not installed: the VS Code extension cannot be built")
+    folder = tmp_path / "vscode"
+    shutil.copytree(VSCODE, folder, ignore=shutil.ignore_patterns("node_modules", "out", "*.vsix"))
+    for step in (["ci", "--no-audit", "--no-fund"], ["run", "package"]):
+        r = subprocess.run([npm, *step], cwd=folder, capture_output=True, text=True, timeout=600)
+        assert r.returncode == 0, f"npm {' '.join(step)} failed:\n{r.stdout}\n{r.stderr}"
+    manifest = json.loads((VSCODE / "package.json").read_text(encoding="utf-8"))
+    with zipfile.ZipFile(folder / "mis-language.vsix") as vsix:
+        names = set(vsix.namelist())
+        main = "extension/" + manifest["main"].removeprefix("./")
+        main = main if main.endswith(".js") else main + ".js"
+        assert main in names and "extension/package.json" in names
+        client = vsix.read(main).decode("utf-8")
+        assert '"lsp"' in client and "mis.interpreter.cli" in client and "vscode-languageclient" in client
+        grammar_file = "extension/" + manifest["contributes"]["grammars"][0]["path"].removeprefix("./")
+        assert vsix.read(grammar_file).decode("utf-8") == grammar_json()
+        assert any(n.startswith("extension/node_modules/vscode-languageclient/") for n in names)

@@ -25,6 +25,7 @@ km/s, s in mis).
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
@@ -320,6 +321,10 @@ def _solve_innovation(j: np.ndarray, pht: np.ndarray) -> np.ndarray:
 
 def _noise(r: np.ndarray) -> np.ndarray:
     """R, checked: a measurement sigma < 0 (or a non-covariance R) is reported, sigma = 0 is allowed."""
+    if np.ndim(r) == 0 or np.size(r) == 1:  # one scalar measurement, the common case
+        value = float(np.asarray(r, dtype=float).reshape(()))
+        if math.isfinite(value) and value >= 0.0:
+            return np.array([[value]])
     return check_covariance(np.atleast_2d(np.asarray(r, dtype=float)), what="the measurement noise R")
 
 

@@ -55,6 +55,17 @@ class RunContext:
     # what a guidance law leaves, by event name, for a later event of the run (TN D-6461: the fixed-angle
     # midcourse's calibration and Δr, the first approach maneuver's D_1 and calibration members)
     law_state: dict[str, dict[str, Any]] = field(default_factory=dict)
+    recorders: list[Any] = field(default_factory=list)  # the runner's, for the records of released probes
+    probe_nav: dict[str, dict[str, Any]] = field(default_factory=dict)  # released probe -> its measurement counts
+
+    def emit_covariance(self, vehicle: str, record: dict[str, Any]) -> None:
+        """Record the covariance of another vehicle (a released probe: /covariance/<probe>)."""
+        for r in self.recorders:
+            r.covariance(vehicle, record)
+
+    def emit_measurement(self, site: str, record: dict[str, Any]) -> None:
+        for r in self.recorders:
+            r.measurement(site, record)
 
     def emit_state(self, vehicle: str, et: float, x: np.ndarray) -> None:
         """Record the state of another vehicle (a released probe)."""

@@ -79,8 +79,9 @@ def run(s: Scenario, mode: str, out: Path | None, recorders: list[Recorder] | No
             return failed_before_start(s, mode, e, recs)
     if mode == "simulate":
         ctx.seed, ctx.sample_index = seed, index
-        ctx.sample = SampleLayer(ctx.nav, np.random.default_rng([seed, index]),
-                                 make_propagator(actual_environment(s, env)), actual_world(s))
+        actual_env = actual_environment(s, env)
+        ctx.sample = SampleLayer(ctx.nav, np.random.default_rng([seed, index]), make_propagator(actual_env),
+                                 actual_world(s), make_propagator=make_propagator, actual_env=actual_env)
     return Runner(ctx, graph, recs).run()
 
 

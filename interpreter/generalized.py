@@ -4,17 +4,19 @@ assumed model, navigation.CovarianceLayer) when the data come from the actual wo
 about the nominal.
 
 Carried on the augmented layout of the filter plus an `ignore` tail (8.4): the parameters declared
-`ignore`, and `gm.<body>` for a body whose GM the actual world changes but the filter does not
-carry. For the error vector e = [x̃, x̃_s, −u', −v', −w'] its covariance and mean (the second moment
-is cov + mean meanᵀ, (8.32)), and for the actual deviation d = [x', x'_s, u', v', w'] from the
-nominal the control covariance and mean (8.63)-(8.64):
+`ignore`, and `gm.<body>` for a body whose GM the actual world changes, or `ephem.<body>.<element>`
+for an element its `ephemeris_offset` moves, which the filter does not carry. For the error vector
+e = [x̃, x̃_s, −u', −v', −w'] its covariance and mean (the second moment is cov + mean meanᵀ,
+(8.32)), and for the actual deviation d = [x', x'_s, u', v', w'] from the nominal the control
+covariance and mean (8.63)-(8.64):
 
 - start: P'_0 the actual world's initial covariance (else the assumed one); parameter priors as
-  assumed, except a GM the actual world gives, which is known: mean δμ = GM' − GM, variance 0;
-  E[e_0] = −E[d_0] (8.27)-(8.28);
+  assumed, except a GM the actual world gives, which is known: mean δμ = GM' − GM, variance 0 (and
+  so an ephemeris element offset: mean δ, variance 0); E[e_0] = −E[d_0] (8.27)-(8.28);
 - between stops: e⁻ = Φ_A e⁺ − ω, d⁻ = Φ_A d⁺ + ω (8.14), (8.23), (8.35)-(8.43), with Θ of the
-  GMs (navigation.py) and the actual dynamic noise Q' (8.44); ω is DYNOS's free-space integral of
-  the unmodeled accelerations over the pieces simulate mode folds them in over, mapped by Φ;
+  GMs and ephemeris elements (navigation.py) and the actual dynamic noise Q' (8.44); ω is DYNOS's
+  free-space integral of the unmodeled accelerations over the pieces simulate mode folds them in
+  over, mapped by Φ;
 - at a measurement: e⁺ = (I − K H_A) e⁻ + K ν' with the filter's gain K and the actual noise R'
   (Joseph form, (8.53)-(8.61); means (8.29)-(8.31));
 - at a midcourse: GENGID (STEAP steap-subroutines §13.8): S' = Γ(P'_C − P'_K)Γᵀ (second moments,
@@ -41,6 +43,7 @@ from mis.interpreter.simulation import (
     actual_environment,
     actual_world,
     dynos,
+    ephemeris_offsets,
     execution_model,
     free_space_pieces,
 )
@@ -82,20 +85,23 @@ class ActualLayer:
         named = [g.body for g in w.gm] + [g.body for g in w.gm_scale]
         offsets = {b: actual_env.gm(b) - env.gm(b) for b in dict.fromkeys(named)}
         self.gm_offset = {b: d for b, d in offsets.items() if d != 0.0}  # δμ = GM' − GM
+        # the actual parameter values the world gives, as deviations: GMs and ephemeris elements
+        self.known = {**{f"gm.{b}": d for b, d in self.gm_offset.items()},
+                      **{n: d for n, d in ephemeris_offsets(w).items() if d != 0.0}}
         ignored = [p for p in nav.params if p.partition == "ignore"]
         names = {*nav.layout.names, *(p.name for p in ignored)}
-        extra = [f"gm.{b}" for b in self.gm_offset if f"gm.{b}" not in names]
+        extra = [n for n in self.known if n not in names]
         lay = nav.layout
         self.layout = es.Layout(lay.solve_for, lay.dynamic_consider, lay.measurement_consider,
                                 tuple(p.name for p in ignored) + tuple(extra))
         self.priors = {p.name: p.sigma**2 for p in nav.params}
-        for b in self.gm_offset:  # the actual world gives this GM: known, not drawn from a prior
-            self.priors[f"gm.{b}"] = 0.0
+        for n in self.known:  # the actual world gives this value: known, not drawn from a prior
+            self.priors[n] = 0.0
         for p in ignored:
             if p.dynamic:
                 nav.perturb(p.name, p.body)
         for name in extra:
-            nav.perturb(name, name.split(".", 1)[1])
+            nav.perturb(name, name.split(".")[1])
         self.noise = w.dynamic_noise if w.dynamic_noise is not None else nav.noise
         self.execution = execution_model(w.execution)
         self.intervals = self._intervals()
@@ -154,8 +160,8 @@ class ActualLayer:
         except es.CovarianceError as e:
             raise Failure(str(e), None, "world actual") from None
         d = np.zeros(n)
-        for b, delta in self.gm_offset.items():
-            d[self.layout.index(f"gm.{b}")] = delta
+        for name, delta in self.known.items():
+            d[self.layout.index(name)] = delta
         self._set(c)
         self.mean = 0.0 - d  # the estimates start at zero (8.27)-(8.28)
         self.control_cov, self.control_mean = c.copy(), d
@@ -195,13 +201,16 @@ class ActualLayer:
             x = arc.x1
         return m
 
-    def predicted(self, t0: float, x0: np.ndarray, t1: float,
-                  phi_a: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """E[x̃ x̃ᵀ] (6x6) and E[x̃] at t1 without data (PRED on the actual moments)."""
+    def predicted(self, t0: float, x0: np.ndarray, t1: float, phi_a: np.ndarray,
+                  transform: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """E[x̃ x̃ᵀ] (6x6) and E[x̃] at t1 without data (PRED on the actual moments); with `transform`
+        (6 x n), of transform @ e (the target-relative state error, CovarianceLayer.relative_map)."""
         q_a = self._noise(t0, t1)
         c = phi_a @ self._matrix() @ phi_a.T + (0 if q_a is None else q_a)
         m = phi_a @ self.mean
         m[:6] -= self.forcing(t0, x0, t1)
+        if transform is not None:
+            c, m = transform @ c @ transform.T, transform @ m
         return es.second_moment(c, m)[:6, :6], m[:6]
 
     # -- at a measurement

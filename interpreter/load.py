@@ -227,6 +227,7 @@ def namespaces(s: Scenario) -> dict[str, list[str]]:
         "sensor": [x.name for x in s.sensors],
         "star": [x.name for x in s.stars],
         "spacecraft": [x.name for x in s.spacecraft],
+        "vehicle": [*(x.name for x in s.spacecraft), *s.probe_vehicles()],
         "event": [e.name for e in s.events],
         "engine": [e.name for sc in s.spacecraft for e in sc.engines],
         "motor": [m.name for sc in s.spacecraft for m in sc.motors],
@@ -253,12 +254,27 @@ def check_names(s: Scenario, dropped: dict[str, set[str]] | None = None) -> list
                                         hints=(_first_at(seen[x.name]),) if seen[x.name].span_of() else ()))
             else:
                 seen[x.name] = x
+    diags.extend(_probe_schedules(s))
     if len(s.spacecraft) > 1:
         for e in s.events:
             if e.vehicle is None:
                 diags.append(Diagnostic(f"event '{e.name}' must name its vehicle: there are several spacecraft",
                                         e.span_of("name"), code="ambiguous"))
     return diags
+
+
+def _probe_schedules(s: Scenario) -> list[Diagnostic]:
+    """A schedule of a probe that no `probe_release` releases would never be processed."""
+    released = {e.probe for e in s.events if e.kind == "probe_release"}
+    probes = s.probe_vehicles()
+    out = []
+    for sched in s.schedules:
+        if sched.vehicle in probes and probes[sched.vehicle][0] not in released:
+            out.append(Diagnostic(
+                f"schedule '{sched.name}' measures probe '{sched.vehicle}', which no probe_release releases",
+                sched.span_of("vehicle"), code="unreleased-probe",
+                hints=(f"add `probe_release NAME at TIME {{ probe {probes[sched.vehicle][0]} }}`",)))
+    return out
 
 
 def _first_at(node: MisModel) -> str:

@@ -9,6 +9,7 @@ of values; everything else is pydantic's (interpreter/load.py maps its errors to
 
 from __future__ import annotations
 
+import re
 import types
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -454,7 +455,10 @@ class Lowering:
         kind = cls.model_fields.get("kind")
         if kind is not None and kind.default:
             return str(kind.default)
-        return cls.__name__.lower()
+        if isinstance(getattr(cls, "where", None), str):  # a plugin's parameters (interpreter/plugins.py)
+            return cls.where
+        name = cls.__name__.removesuffix("Decl")  # BodyDecl -> body, EphemerisSigma -> ephemeris_sigma
+        return re.sub(r"(?<!^)(?=[A-Z])", "_", name).lower()
 
     def _note_unit(self, path: tuple, v: Any) -> None:
         while isinstance(v, st.Neg):

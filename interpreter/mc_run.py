@@ -53,7 +53,9 @@ def sample(job: Job, index: int) -> dict[str, Any]:
         sim = result.simulation
         out["simulation"] = {"nis_mean": (sim.get("nis") or {}).get("mean"),
                              "diverged": (sim.get("divergence") or {}).get("diverged"),
-                             "nees_final": sim["final"]["nees"]}
+                             "nees_final": sim["final"]["nees"],
+                             "estimation_error_final": sim["final"]["estimation_error"],
+                             "parameters": sim["parameters"]}
     if result.failure is not None:
         out["failure"] = result.failure
     return out

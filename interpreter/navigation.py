@@ -3,8 +3,11 @@ the knowledge covariance P_K (the filter's) and the control covariance P_C, the 
 plan, and what happens to them between and at measurements.
 
 - Between stops: P_K and P_C are predicted with the augmented STM (5.6)-(5.12), whose Θ
-  columns for dynamic parameters (body GMs) are found by central differences of the
-  propagation, as STEAP does (5.34); plus the dynamic noise Q of (5.23).
+  columns for dynamic parameters (body GMs, target-body ephemeris elements: Environment.shifted)
+  are found by central differences of the propagation, as STEAP does (5.34); plus the dynamic
+  noise Q of (5.23).
+- A prediction's B-plane is that of the state relative to the target body, x − X_body(elements)
+  (relative_map), so an uncertain ephemeris of the body counts in it.
 - At a measurement: P_K is updated by the scenario's estimator; P_C never is (7.3).
 - Guidance events change P_K and P_C (steap-overview §6; interpreter/handlers/guidance.py).
 - With a `world actual`, `actual` (interpreter/generalized.py) carries the actual statistics of the
@@ -22,7 +25,8 @@ import numpy as np
 from mis.interpreter.graph import EventGraph
 from mis.interpreter.model.scenario import Scenario, Schedule
 from mis.interpreter.model.types import TimeSpec
-from mis.stdlib import catalog, estimation
+from mis.stdlib import catalog, ephemeris_elements, estimation
+from mis.stdlib.bodies import BODIES
 from mis.stdlib.environment import Environment
 from mis.stdlib.frames import earth_fixed_and_rate
 from mis.stdlib.measurements import GeocentricStation, GeodeticStation, star_direction
@@ -49,23 +53,50 @@ class Parameter:
     body: str | None = None
 
 
-def parameters(s: Scenario) -> list[Parameter]:
-    """Every uncertain parameter the scenario declares, with its prior and partition."""
+def parameters(s: Scenario, schedules: list[Schedule] | None = None) -> list[Parameter]:
+    """Every uncertain parameter the scenario declares, with its prior and partition; measurement
+    biases of `schedules` only (default: the main vehicle's)."""
     out: list[Parameter] = []
     for b in s.bodies:
         if b.gm_sigma is not None:
             out.append(Parameter(f"gm.{b.name}", b.gm_sigma.sigma, b.gm_sigma.partition, True, b.name))
+        if b.ephemeris_sigma is not None:  # STEAP PLND/MUND: the target-body ephemeris elements
+            part = b.ephemeris_sigma.partition
+            for element, sigma in b.ephemeris_sigma.values().items():
+                out.append(Parameter(f"ephem.{b.name}.{element}", sigma, part, True, b.name))
     for st in s.stations:
         if st.location_sigma is not None and not st.geocentric:
             sig, part = st.location_sigma.sigma, st.location_sigma.partition
             for comp, value in (("lat", sig / R_EARTH), ("lon", sig / (R_EARTH * max(math.cos(st.lat), 1e-6))),
                                 ("alt", sig)):
                 out.append(Parameter(f"station.{st.name}.{comp}", value, part, False))
-    for sched in s.schedules:
+    for sched in main_schedules(s) if schedules is None else schedules:
         for i, m in enumerate(sched.measurements):
             if getattr(m, "bias", None) is not None:
                 out.append(Parameter(f"bias.{measurement_id(sched, i)}", m.bias.sigma, m.bias.partition, False))
     return out
+
+
+def difference_step(env: Environment, name: str, body: str) -> float:
+    """The step δ of the central differences for a dynamic parameter: 1e-7 of the GM, or an
+    element offset that moves the body by about 1e-7 of its distance (1e-7 of a, 1e-7 in e,
+    1e-7 rad in the angles)."""
+    if name.startswith("ephem."):
+        return 1e-7 * BODIES[body].a_parent if name.endswith(".a") else 1e-7
+    return max(env.gm(body) * 1e-7, 1e-9)
+
+
+def main_schedules(s: Scenario) -> list[Schedule]:
+    """The schedules of the main vehicle: those that name no released probe."""
+    probes = s.probe_vehicles()
+    return [sched for sched in s.schedules if sched.vehicle not in probes]
+
+
+def probe_schedules(s: Scenario, vehicle: str) -> list[Schedule]:
+    """The schedules of a released vehicle (a main probe, or a miniprobe NAME_k, which a schedule
+    names by itself or by its `mini` declaration)."""
+    probes = s.probe_vehicles()
+    return [sched for sched in s.schedules if sched.vehicle in probes and vehicle in probes[sched.vehicle][1]]
 
 
 def measurement_id(sched: Schedule, index: int) -> str:
@@ -124,11 +155,13 @@ def epochs(sched: Schedule, graph: EventGraph) -> list[float]:
     return sorted(t for t in found if t is not None)
 
 
-def plan(s: Scenario, graph: EventGraph, env: Environment) -> list[Planned]:
+def plan(s: Scenario, graph: EventGraph, env: Environment,
+         schedules: list[Schedule] | None = None) -> list[Planned]:
+    """The measurements of `schedules` (default: the main vehicle's) in time order."""
     stations = {st.name: st for st in s.stations}
     stars = {st.name: star_direction(st.ra, st.dec) for st in s.stars}
     out: list[Planned] = []
-    for sched in s.schedules:
+    for sched in main_schedules(s) if schedules is None else schedules:
         times = epochs(sched, graph)
         for i, m in enumerate(sched.measurements):
             refs: dict[str, Any] = {}
@@ -148,15 +181,17 @@ def plan(s: Scenario, graph: EventGraph, env: Environment) -> list[Planned]:
 
 
 class CovarianceLayer:
-    """P_K and P_C of one vehicle along the nominal, and the measurement plan."""
+    """P_K and P_C of one vehicle along the nominal, and the measurement plan: of the main vehicle,
+    or with `schedules` those of a released probe (interpreter/probe_navigation.py)."""
 
-    def __init__(self, s: Scenario, graph: EventGraph, env: Environment, make_propagator):
+    def __init__(self, s: Scenario, graph: EventGraph, env: Environment, make_propagator,
+                 schedules: list[Schedule] | None = None):
         self.scenario = s
         self.graph = graph
-        self.params = parameters(s)
+        self.params = parameters(s, schedules)
         self.layout = layout_of(self.params)
         self.filter = catalog.load(catalog.spec("estimator", s.mission.estimator.plugin))(s.mission.estimator, env)
-        self.plan = plan(s, graph, env)
+        self.plan = plan(s, graph, env, schedules)
         self.next = 0  # index of the next planned measurement
         self.noise = next((w.dynamic_noise for w in s.worlds if w.name == "assumed" and w.dynamic_noise), None)
         self.env, self.make_propagator = env, make_propagator
@@ -169,17 +204,11 @@ class CovarianceLayer:
         self.actual: Any = None  # generalized.ActualLayer, with a `world actual` in covariance mode
 
     def perturb(self, name: str, body: str) -> None:
-        """Propagators with the GM of `body` moved by ±δ, for the Θ column of `name` (central
-        differences of the propagation, STEAP (5.34))."""
-        env = self.env
-        gm = env.gm(body)
-        delta = max(gm * 1e-7, 1e-9)
-        pair = []
-        for sign in (1.0, -1.0):
-            e = Environment(env.ephemeris, {**env.gm_values, body: env.gm_values.get(body, gm) + sign * delta},
-                            env.gm_scales, env.radii, env.soi_radii)
-            pair.append(self.make_propagator(e))
-        self.perturbed[name] = (pair[0], pair[1], delta)
+        """Propagators with the dynamic parameter `name` (the GM or an ephemeris element of `body`)
+        moved by ±δ, for its Θ column (central differences of the propagation, STEAP (5.34))."""
+        delta = difference_step(self.env, name, body)
+        plus, minus = (self.make_propagator(self.env.shifted({name: sign * delta})) for sign in (1.0, -1.0))
+        self.perturbed[name] = (plus, minus, delta)
 
     # -- state of the layer
     def start(self, p_state: np.ndarray) -> None:
@@ -316,16 +345,47 @@ class CovarianceLayer:
 
     def predicted(self, phi: np.ndarray, t0: float, x0: np.ndarray, t1: float) -> tuple[np.ndarray, np.ndarray]:
         """P_K and P_C propagated to t1 without data (STEAP PRED): the 6x6 state blocks."""
-        phi_a = self.transition(t0, x0, t1, phi)
+        pk, pc, _ = self.predicted_full(phi, t0, x0, t1)
+        return pk[:6, :6], pc[:6, :6]
+
+    def predicted_full(self, phi: np.ndarray, t0: float, x0: np.ndarray,
+                       t1: float) -> tuple[np.ndarray, np.ndarray, dict[str, np.ndarray]]:
+        """P_K and P_C over the augmented layout propagated to t1 without data, and the Θ columns used."""
+        thetas = self.thetas(t0, x0, t1)
+        phi_a = self.augmented(self.layout, phi, thetas)
         q_a = None
         if self.noise is not None:
             q_a = self.layout.noise(estimation.dynamic_noise(self.noise, abs(t1 - t0)))
         pk = phi_a @ self.knowledge() @ phi_a.T + (0 if q_a is None else q_a)
         pc = phi_a @ np.asarray(self.p_control) @ phi_a.T + (0 if q_a is None else q_a)
-        return pk[:6, :6], pc[:6, :6]
+        return pk, pc, thetas
 
-    def predicted_actual(self, phi: np.ndarray, t0: float, x0: np.ndarray,
-                         t1: float) -> tuple[np.ndarray, np.ndarray]:
-        """The actual second moment E[x̃ x̃ᵀ] (6x6) and mean E[x̃] (6) propagated to t1 without data."""
-        phi_a = self.augmented(self.actual.layout, phi, self.thetas(t0, x0, t1))
-        return self.actual.predicted(t0, x0, t1, phi_a)
+    def predicted_actual(self, phi: np.ndarray, t0: float, x0: np.ndarray, t1: float,
+                         thetas: dict[str, np.ndarray] | None = None,
+                         relative: tuple[str, str] | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """The actual second moment E[x̃ x̃ᵀ] (6x6) and mean E[x̃] (6) propagated to t1 without data;
+        with `relative` (body, centre), of the state relative to the body (see `relative`)."""
+        thetas = self.thetas(t0, x0, t1) if thetas is None else thetas
+        phi_a = self.augmented(self.actual.layout, phi, thetas)
+        transform = None if relative is None else self.relative_map(self.actual.layout, *relative, t1)
+        return self.actual.predicted(t0, x0, t1, phi_a, transform)
+
+    def relative_map(self, layout: estimation.Layout, body: str, center: str, et: float) -> np.ndarray:
+        """T (6 x n) with x − x_body = T [x, parameters]: the state relative to `body` (as the B-plane
+        of a prediction event takes it) when the ephemeris elements in the layout move the body
+        relative to `center`, the state's origin (ephemeris_elements.state_partials; TARPRL)."""
+        t = np.zeros((6, layout.n))
+        t[:, :6] = np.eye(6)
+        eph, cache = self.env.ephemeris, {}
+        for i, name in enumerate(layout.names):
+            if name.startswith("ephem."):
+                _, moved, element = name.split(".")
+                if moved not in cache:
+                    cache[moved] = ephemeris_elements.state_partials(eph, moved, body, center, et)
+                t[:, i] = -cache[moved][:, ephemeris_elements.element_index(element)]
+        return t
+
+    def relative(self, p: np.ndarray, body: str, center: str, et: float) -> np.ndarray:
+        """The 6x6 covariance of the state relative to `body` from the augmented `p` (relative_map)."""
+        t = self.relative_map(self.layout, body, center, et)
+        return t @ p @ t.T

@@ -58,6 +58,7 @@ def params_model(kind: str, name: str) -> type[MisModel]:
         fields[p.name] = (_annotation(p), ... if p.default is REQUIRED else p.default)
     model = create_model(_class_name(s), __base__=MisModel, __doc__=s.doc, **fields)
     model.positional = ("plugin", *(p.name for p in s.params if p.positional))
+    model.where = f"{kind} {s.name}"  # how diagnostics name it: "law fixed_angle"
     return model
 
 

@@ -99,6 +99,7 @@ class Runner:
         self.recorders = list(recorders)
         self.done: set[str] = ctx.done
         ctx.emit = self._emit_state
+        ctx.recorders = self.recorders
         self.result = RunResult(ctx.scenario.mission.title, ctx.mode, "ok")
 
     # -- records
@@ -319,6 +320,8 @@ class Runner:
                 "estimator": self.ctx.scenario.mission.estimator.plugin, "parameters": list(nav.layout.names[6:]),
                 "measurements_processed": nav.counts["processed"], "measurements_skipped": nav.counts["skipped"],
             }
+            if self.ctx.probe_nav:  # the released probes' schedules (interpreter/probe_navigation.py)
+                self.result.navigation["probes"] = self.ctx.probe_nav
             if nav.actual is not None and nav.actual.started and nav.started:
                 self.result.navigation["actual"] = {  # the final statistics, assumed and actual
                     "et": v.et, "utc": et_to_iso(v.et), "assumed": nav.state_sigmas(),

@@ -11,6 +11,10 @@ Carried, after steap-overview §5:
   acceleration acts; at the end of each piece it is folded into X, so the deviation it has made
   is carried on by the actual dynamics (STEAP's ω, carried on as free drift, puts the truth off
   any trajectory: after a lunar flyby its drift is far outside the filter's covariance);
+- the actual parameters: every declared uncertain parameter (solve_for, consider and ignore alike;
+  ignore parameters exist only in the actual world) drawn once from its prior N(0, σ²): the
+  actual dynamics fly with GM + δ (a GM the actual world gives is that value, not drawn, as in the
+  generalized covariance), the actual measurements are made at the displaced stations (6.3);
 - actual measurements Y = F(X) + b + ν (6.3)-(6.4) with the actual biases and noise; residuals
   ε = Y − Ŷ, Ŷ = F(X̃) + H δX̂ (6.5)-(6.8); estimation error δe = δX̂ − (X − X̃) (6.13).
 Every random number comes from the sample's generator, numpy.random.default_rng([seed, index]).
@@ -40,12 +44,25 @@ def actual_world(s: Scenario) -> World | None:
 
 
 def actual_environment(s: Scenario, env: Environment) -> Environment:
-    """The actual world's constants: its GM values and scale factors over the assumed ones."""
+    """The actual world's constants: its GM values and scale factors over the assumed ones, and its
+    ephemeris with the world's element offsets (STEAP §6.2 "different ephemerides")."""
     w = actual_world(s)
     if w is None:
         return env
-    return Environment(env.ephemeris, {**env.gm_values, **{g.body: g.value for g in w.gm}},
-                       {g.body: g.factor for g in w.gm_scale}, env.radii, env.soi_radii)
+    out = Environment(env.ephemeris, {**env.gm_values, **{g.body: g.value for g in w.gm}},
+                      {g.body: g.factor for g in w.gm_scale}, env.radii, env.soi_radii)
+    offsets = ephemeris_offsets(w)
+    return out.shifted(offsets) if offsets else out
+
+
+def ephemeris_offsets(w: World | None) -> dict[str, float]:
+    """The actual world's ephemeris element offsets by parameter name, `ephem.<Body>.<element>`."""
+    out: dict[str, float] = {}
+    for o in w.ephemeris_offset if w is not None else ():
+        for element, value in o.values().items():
+            name = f"ephem.{o.body}.{element}"
+            out[name] = out.get(name, 0.0) + value
+    return out
 
 
 def execution_model(e: ExecutionErrors | None) -> ExecutionErrorModel | None:
@@ -126,7 +143,11 @@ class SampleLayer:
     world: World | None
     x_actual: np.ndarray | None = None
     dx_hat: np.ndarray | None = None  # estimated deviation of the augmented state's [x, x_s]
-    biases: dict[str, float] = field(default_factory=dict)  # actual measurement biases
+    make_propagator: Any = None  # environment -> propagator, for the actual dynamics with drawn GMs
+    actual_env: Environment | None = None  # the actual world's constants before the draws
+    world_env: Environment | None = None  # the actual world after the draws of dynamic parameters
+    parameters: dict[str, float] = field(default_factory=dict)  # drawn deviations of the parameters
+    plugins: dict[int, Any] = field(default_factory=dict)  # the measurements in the actual world
     residuals: list[dict[str, Any]] = field(default_factory=list)
     pending_ddv: np.ndarray | None = None  # an execution error drawn by a guidance event for its impulse
     # X̃ − X_ref: how far re-centring (an extended filter, quasi_linear) has moved the nominal from the
@@ -145,11 +166,25 @@ class SampleLayer:
         error = self.rng.multivariate_normal(np.zeros(6), p_actual)
         self.x_actual = x_nominal + error
         self.dx_hat = np.zeros(self.nav.layout.estimated.stop)
-        for p in self.nav.params:
-            if p.name.startswith("bias."):
-                self.biases[p.name] = float(self.rng.normal(0.0, p.sigma))
+        self.draw_parameters()
         return {"injection_error_km": [float(c) for c in error[:3]],
                 "injection_error_km_s": [float(c) for c in error[3:]]}
+
+    def draw_parameters(self) -> None:
+        """The actual parameters, δ ~ N(0, σ²) each, in the order of their declaration; the actual
+        propagator then flies with the drawn GMs."""
+        env = self.actual_env
+        for p in self.nav.params:
+            if p.name.startswith("gm.") and env is not None and env.gm(p.body) != self.nav.env.gm(p.body):
+                continue  # the actual world gives this GM: known, not drawn (generalized.ActualLayer)
+            if p.name in ephemeris_offsets(self.world):
+                continue  # and these elements (actual_environment has them)
+            self.parameters[p.name] = float(self.rng.normal(0.0, p.sigma))
+        dynamic = {p.name: self.parameters[p.name] for p in self.nav.params
+                   if p.dynamic and p.name in self.parameters}
+        if dynamic and env is not None and self.make_propagator is not None:
+            self.world_env = env.shifted(dynamic)
+            self.actual_propagator = self.make_propagator(self.world_env)
 
     # -- between stops
     def advance(self, t0: float, t1: float, phi_a: np.ndarray) -> None:
@@ -180,10 +215,14 @@ class SampleLayer:
     # -- measurements
     def observe(self, item: Any, obs: Any, et: float, x_actual_earth: np.ndarray) -> float | None:
         """The actual measurement Y = F(X) + b + ν (6.3)-(6.4); None if the actual geometry hides it."""
-        actual = item.plugin.observe(et, x_actual_earth)
+        plugin = self.plugins.get(id(item.plugin))
+        if plugin is None:  # at the actual station locations
+            world = self.world_env or self.actual_env  # an optical measurement sees the actual ephemeris
+            plugin = self.plugins[id(item.plugin)] = item.plugin.shifted(self.parameters, world)
+        actual = plugin.observe(et, x_actual_earth)
         if isinstance(actual, str):
             return None
-        bias = self.biases.get(item.plugin.bias_parameter, 0.0) if item.plugin.bias_parameter else 0.0
+        bias = self.parameters.get(item.plugin.bias_parameter, 0.0) if item.plugin.bias_parameter else 0.0
         sigma = actual_noise_sigma(self.world, item.ident, actual.sigma)
         return actual.value + bias + float(self.rng.normal(0.0, sigma))
 
@@ -259,14 +298,15 @@ def _vec(x: np.ndarray) -> dict[str, list[float]]:
 
 def simulation_summary(ctx: Any, v: Any) -> dict[str, Any]:
     """The sample's consistency and errors for summary.json: NIS against its χ² bounds, the
-    residual-ratio histogram of STEAP §6.4, the divergence flag, and the final deviations."""
+    residual-ratio histogram of STEAP §6.4, the divergence flag, the final deviations and the drawn
+    actual parameters."""
     from mis.interpreter import statistics
 
     sample: SampleLayer = ctx.sample
     ratios = np.array([r["ratio"] for r in sample.residuals])
     ets = np.array([r["et"] for r in sample.residuals])
     out: dict[str, Any] = {"seed": ctx.seed, "index": ctx.sample_index, "residuals": int(ratios.size),
-                           "final": sample.deviations(v.x)}
+                           "final": sample.deviations(v.x), "parameters": dict(sample.parameters)}
     if ratios.size:
         out["nis"] = statistics.chi2_consistency(ratios * ratios, 1)
         out["residual_ratio_histogram"] = statistics.residual_ratio_histogram(ratios)

@@ -349,6 +349,8 @@ class _Completer:
     def names(self, kind: str) -> list[Completion]:
         if kind == "body":
             return [Completion(b, "body", f"body (GM {BODIES[b].gm:.12g} km^3/s^2)") for b in BODY_NAMES]
+        if kind == "vehicle":  # a spacecraft, or a probe it releases (interpreter/model/scenario.py)
+            return [*self.names("spacecraft"), *self.names("probe")]
         return [
             Completion(n, "event" if kind == "event" else "reference", kind) for n in self.index.names(kind)
         ]

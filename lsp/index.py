@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import bisect
 from collections.abc import Iterable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 from mis.interpreter import syntax as st
@@ -95,10 +95,27 @@ class Index:
     _starts: list[int] = field(default_factory=list, repr=False)
 
     def finish(self) -> Index:
+        self._resolve_vehicles()
         self.symbols.sort(key=lambda s: s.span.start)
         self.facts.sort(key=lambda f: (f.span.start, -f.span.end))
         self._starts = [f.span.start for f in self.facts]
         return self
+
+    def _resolve_vehicles(self) -> None:
+        """A `vehicle` reference (a schedule's) names a spacecraft or a probe: it becomes a reference
+        of the kind defined under that name, for go to definition, references and rename."""
+        defined = {(s.kind, s.name) for s in self.symbols if s.definition}
+
+        def kind_of(sym: Symbol) -> Symbol:
+            if sym.kind != "vehicle":
+                return sym
+            for kind in ("spacecraft", "probe"):
+                if (kind, sym.name) in defined:
+                    return replace(sym, kind=kind)
+            return sym
+
+        self.symbols = [kind_of(s) for s in self.symbols]
+        self.facts = [replace(f, symbol=kind_of(f.symbol)) if f.symbol is not None else f for f in self.facts]
 
     # -- lookups
     def facts_at(self, offset: int) -> list[Fact]:

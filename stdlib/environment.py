@@ -7,10 +7,11 @@ GM values and scale factors are applied here, and every propagator and model ask
 from __future__ import annotations
 
 from collections.abc import Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
+from mis.stdlib import ephemeris_elements
 from mis.stdlib.bodies import BODIES, Body, soi_radius
 from mis.stdlib.ephemeris import Ephemeris
 
@@ -39,3 +40,29 @@ class Environment:
     def state(self, body: str, center: str, et: float) -> np.ndarray:
         """State of `body` relative to `center` (ICRF, km, km/s)."""
         return self.ephemeris.state(body, center, et)
+
+    def shifted(self, deltas: Mapping[str, float]) -> Environment:
+        """This environment with dynamic parameters moved by `deltas` (parameter name -> deviation,
+        the names of the run's augmented state): "gm.<Body>" makes GM(Body) = gm(Body) + delta,
+        whatever override or scale gave gm(Body). Used for the Θ columns (central differences) and
+        for the actual world of a simulated sample (its GMs drawn from their priors).
+
+        "ephem.<Body>.<element>" offsets the body's osculating elements about its primary (a, e, i,
+        raan, argp, mean_anomaly; STEAP PLND/MUND): the ephemeris is refit with the body at
+        r(elements(t) + δ) (mis.stdlib.ephemeris_elements), the Earth–Moon barycentre kept."""
+        gm_values, gm_scales = dict(self.gm_values), dict(self.gm_scales)
+        offsets: dict[str, np.ndarray] = {}
+        for name, delta in deltas.items():
+            kind, _, body = name.partition(".")
+            body, _, element = body.partition(".")
+            if kind == "gm" and body in BODIES and not element:
+                gm_values[body] = self.gm(body) + delta
+                gm_scales.pop(body, None)  # gm_values now holds the scaled value
+            elif kind == "ephem" and body in BODIES and element in ephemeris_elements.ELEMENTS:
+                offsets.setdefault(body, np.zeros(6))[ephemeris_elements.element_index(element)] += delta
+            else:
+                raise ValueError(f"not a dynamic parameter an environment can shift: {name!r}")
+        ephemeris = self.ephemeris
+        if offsets:
+            ephemeris = ephemeris_elements.offset_ephemeris(ephemeris, offsets)
+        return replace(self, ephemeris=ephemeris, gm_values=gm_values, gm_scales=gm_scales)

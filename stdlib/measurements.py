@@ -22,7 +22,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import ClassVar, Protocol
 
 import numpy as np
@@ -151,6 +151,16 @@ class GeocentricStation:
 
     def fixed_up(self) -> np.ndarray | None:
         return None
+
+
+def displaced(station: Station, offsets: Mapping[str, float]) -> Station:
+    """The station moved by `offsets` in its own parameters (the components of its partials,
+    `station.names`: lat, lon, alt of a GeodeticStation), e.g. an actual location drawn about the
+    modelled one; every measurement model then evaluates at the moved station."""
+    unknown = set(offsets) - set(station.names)
+    if unknown:
+        raise ValueError(f"{type(station).__name__} has no location parameters {sorted(unknown)}")
+    return replace(station, **{k: getattr(station, k) + float(d) for k, d in offsets.items()})  # type: ignore[type-var]
 
 
 def station_state_and_jacobian(station: Station, et: float, dut1: float = 0.0,
@@ -301,7 +311,7 @@ def element_position_jacobian(el: Elements) -> tuple[np.ndarray, np.ndarray]:
     dnu_de = math.sin(nu) * (2.0 + e * math.cos(nu)) / (1.0 - e * e)
     dnu_dm = (a / r) ** 2 * root  # (13)
     jac = np.column_stack([
-        unit,  # a: x/a
+        (r / a) * unit,  # a: x/a (the position at fixed e, M scales with a)
         -a * math.cos(nu) * unit + r * dnu_de * dunit,  # e
         r * np.array([so * su * si, -co * su * si, su * ci]),  # i
         r * np.array([-unit[1], unit[0], 0.0]),  # raan

@@ -6,19 +6,23 @@ onboard sensor), its noise and its parameters, and answers `observe(et, x)`: eit
 the reason the measurement cannot be made (below the elevation mask, occulted, undefined).
 
 Parameter names (the augmented state's names, shared with the run's layout):
-`station.<name>.lat|lon|alt` for station locations, `bias.<id>` for a measurement's bias.
+`station.<name>.lat|lon|alt` for station locations, `bias.<id>` for a measurement's bias,
+`ephem.<body>.<element>` for the ephemeris elements of the body an optical measurement sees.
 States `x` are ICRF, km, km/s, relative to the Earth's centre.
 """
 
 from __future__ import annotations
 
+import copy
 from collections.abc import Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
 
+from mis.stdlib import ephemeris_elements
 from mis.stdlib import measurements as mm
+from mis.stdlib.bodies import BODIES
 from mis.stdlib.environment import Environment
 from mis.stdlib.frames import earth_fixed_and_rate
 
@@ -55,6 +59,12 @@ class _Base:
     def bias_parameter(self) -> str | None:
         return _bias_name(self.ident) if self.params.bias is not None else None
 
+    def shifted(self, deltas: Mapping[str, float], env: Environment | None = None) -> _Base:
+        """This measurement in a world whose parameters deviate by `deltas` (parameter name ->
+        deviation); self when none of them is this measurement's (a bias is added by the caller).
+        `env`: that world's environment, the deltas applied (what an optical measurement sees)."""
+        return self
+
     def _observation(self, m: mm.Measurement, sigma: float, site: str, prefix: str | None) -> Observation:
         partials: dict[str, float] = {}
         for name, value in m.flat().items():
@@ -67,6 +77,17 @@ class _Base:
 
 
 class _Ground(_Base):
+    def shifted(self, deltas: Mapping[str, float], env: Environment | None = None) -> _Base:
+        """At the station displaced by the deltas of its `station.<name>.<component>` parameters."""
+        site: GroundSite = self.refs["station"]
+        offsets = {c: deltas[f"station.{site.name}.{c}"] for c in site.station.names
+                   if f"station.{site.name}.{c}" in deltas}
+        if not offsets:
+            return self
+        out = copy.copy(self)
+        out.refs = {**self.refs, "station": replace(site, station=mm.displaced(site.station, offsets))}
+        return out
+
     def observe(self, et: float, x: np.ndarray, earth: tuple[np.ndarray, np.ndarray] | None = None) -> Observation | str:
         """`earth`: the Earth-fixed rotation and rate at `et` (shared by the stations of an epoch)."""
         site: GroundSite = self.refs["station"]
@@ -114,7 +135,37 @@ class _Optical(_Base):
             m, sigma = self.model(x, target, radius)
         except mm.MeasurementGeometryError as e:
             return str(e)
-        return self._observation(m, sigma, self.params.sensor, None)
+        obs = self._observation(m, sigma, self.params.sensor, None)
+        return replace(obs, partials={**obs.partials, **self._ephemeris_partials(m, et)})
+
+    def _ephemeris_partials(self, m: mm.Measurement, et: float) -> dict[str, float]:
+        """d value / d ephem.<B>.<element> = d value / d X_p · d X_p / d element (STEAP (5.35)-(5.37),
+        TARPRL): X_p the target relative to the Earth, moved by the elements of the target, the Earth
+        or the Moon (the Earth–Moon pair moves about its barycentre, ephemeris_elements)."""
+        flat = m.flat()
+        grad = np.array([flat.get(f"target_position.{c}", 0.0) for c in "xyz"])
+        eph, out = self.env.ephemeris, {}
+        for moved in dict.fromkeys((self.params.body, "Earth", "Moon")):
+            if BODIES[moved].parent is None:
+                continue
+            w = ephemeris_elements.relative_weight(eph, moved, self.params.body, "Earth")
+            if w != 0.0:
+                row = w * grad @ ephemeris_elements.position_partials(eph, moved, et)
+                out.update({f"ephem.{moved}.{el}": float(v)
+                            for el, v in zip(ephemeris_elements.ELEMENTS, row, strict=True)})
+        return out
+
+    def shifted(self, deltas: Mapping[str, float], env: Environment | None = None) -> _Base:
+        """In the world `env` (the deltas already applied to it), else with the `ephem.*` deltas
+        applied to this one's environment: the target where that world has it."""
+        if env is None:
+            ephem = {k: v for k, v in deltas.items() if k.startswith("ephem.")}
+            env = self.env.shifted(ephem) if ephem else self.env
+        if env is self.env:
+            return self
+        out = copy.copy(self)
+        out.env = env
+        return out
 
 
 class StarPlanetAnglePlugin(_Optical):

@@ -229,17 +229,21 @@ def handle_predict(ctx: RunContext, node: Node) -> dict[str, Any]:
         out["note"] = f"the motion relative to {body} is not hyperbolic: no B-plane"
     if ctx.nav is not None and ctx.nav.started:
         v = ctx.vehicle
-        pk, pc = ctx.nav.predicted(phi, v.et, v.x, et)
+        pk_a, pc_a, thetas = ctx.nav.predicted_full(phi, v.et, v.x, et)
+        pk, pc = pk_a[:6, :6], pc_a[:6, :6]
         out["covariance"] = {**ctx.nav.state_sigmas(pk), "control": ctx.nav.state_sigmas(pc)}
         actual = ctx.nav.actual if ctx.nav.actual is not None and ctx.nav.actual.started else None
         if actual is not None:  # STEAP §8.2.2: a prediction propagates the actual moments too
-            p_actual, mean = ctx.nav.predicted_actual(phi, v.et, v.x, et)
+            p_actual, mean = ctx.nav.predicted_actual(phi, v.et, v.x, et, thetas)
             out["covariance"]["actual"] = actual.sigmas(p_actual, mean)
-        if record is not None:
-            record.update(bplane_sigmas(ctx, body, et, x, e.pole, pk))
-            record["control"] = bplane_sigmas(ctx, body, et, x, e.pole, pc)
+        if record is not None:  # the B-plane of the state relative to the body (its ephemeris may be uncertain)
+            center = ctx.propagator.center
+            pk_rel, pc_rel = (ctx.nav.relative(p, body, center, et) for p in (pk_a, pc_a))
+            record.update(bplane_sigmas(ctx, body, et, x, e.pole, pk_rel))
+            record["control"] = bplane_sigmas(ctx, body, et, x, e.pole, pc_rel)
             if actual is not None:
-                record["actual"] = actual_bplane(ctx, body, et, x, e.pole, p_actual, mean)
+                p_rel, mean_rel = ctx.nav.predicted_actual(phi, v.et, v.x, et, thetas, (body, center))
+                record["actual"] = actual_bplane(ctx, body, et, x, e.pole, p_rel, mean_rel)
     return out
 
 

@@ -4,7 +4,9 @@ A main probe leaves the bus with a separation ΔV and is propagated to its stop 
 entry sphere, or a time) with its own `/state/<probe>` stream, as MPPROP does: the bus's state
 is untouched. Three miniprobes are released by the spinning bus (ΔV = ω × ℓ, MINIQ) with the
 release controls (roll angle, tangential speed, spin axis) found by minimum-miss targeting of
-their entry sites (GAUSLS), each then propagated to entry with its own stream.
+their entry sites (GAUSLS), each then propagated to entry with its own stream. In covariance
+mode each probe's covariance is carried along its flight with its own schedules
+(interpreter/probe_navigation.py).
 """
 
 from __future__ import annotations
@@ -14,6 +16,7 @@ from typing import Any
 
 import numpy as np
 
+from mis.interpreter import probe_navigation
 from mis.interpreter.context import Failure, RunContext, Vehicle, vehicle_elements
 from mis.interpreter.graph import Node
 from mis.interpreter.model.scenario import ProbeReleaseEvent
@@ -52,8 +55,10 @@ def _stop_spec(ctx: RunContext, e: ProbeReleaseEvent, body: str) -> tuple[EventS
 
 
 def _fly(ctx: RunContext, name: str, mass: float, x0: np.ndarray, spec: EventSpec | None, t_stop: float,
-         body: str) -> dict[str, Any]:
-    """Propagate a released probe to its stop, emitting its states; its stop record."""
+         body: str, covariance: tuple[np.ndarray, np.ndarray] | None = None) -> dict[str, Any]:
+    """Propagate a released probe to its stop, emitting its states; its stop record. With the
+    probe's (P_K, P_C) at release (covariance mode), its navigation to the stop
+    (interpreter/probe_navigation.py) is in the record's `covariance`."""
     v = ctx.vehicle
     arc = ctx.propagator.propagate(v.et, x0, t_stop, events=[spec] if spec is not None else [])
     step = ctx.scenario.output.state_step
@@ -75,6 +80,8 @@ def _fly(ctx: RunContext, name: str, mass: float, x0: np.ndarray, spec: EventSpe
                     "flight_path_deg": math.degrees(math.asin(float(rel[:3] @ rel[3:]) / (r * speed))),
                     "dec_deg": math.degrees(math.asin(site[2] / r)),
                     "ra_deg": math.degrees(math.atan2(site[1], site[0]))}
+    if covariance is not None:
+        out["covariance"] = probe_navigation.navigate(ctx, name, arc, body, *covariance)
     return out
 
 
@@ -82,7 +89,9 @@ def _main(ctx: RunContext, e: ProbeReleaseEvent, name: str, mass: float, body: s
     v = ctx.vehicle
     dv = np.array(e.dv if e.dv is not None else (0.0, 0.0, 0.0))
     spec, t_stop = _stop_spec(ctx, e, body)
-    stop = _fly(ctx, name, mass, v.x + np.concatenate([np.zeros(3), dv]), spec, t_stop, body)
+    cov = probe_navigation.release_covariance(ctx, e.separation_sigma, False) \
+        if probe_navigation.navigates(ctx) else None
+    stop = _fly(ctx, name, mass, v.x + np.concatenate([np.zeros(3), dv]), spec, t_stop, body, cov)
     if v.mass is not None:
         v.mass -= mass
     return {"probe": name, "probe_kind": "main", "dv_m_s": float(np.linalg.norm(dv) * 1e3), "mass_kg": v.mass,
@@ -106,9 +115,11 @@ def _minis(ctx: RunContext, e: ProbeReleaseEvent, name: str, mass: float, body: 
     phi, v_t, ra, dec = found.controls
     spec = EventSpec("impact", body, terminal=True, value=r_entry)
     probes = []
+    cov = probe_navigation.release_covariance(ctx, e.separation_sigma, True) \
+        if probe_navigation.navigates(ctx) else None
     for k, dv in enumerate(found.dv):
         label = f"{name}_{k + 1}"
-        stop = _fly(ctx, label, mass, v.x + np.concatenate([np.zeros(3), dv]), spec, problem.t_max, body)
+        stop = _fly(ctx, label, mass, v.x + np.concatenate([np.zeros(3), dv]), spec, problem.t_max, body, cov)
         want = e.sites[found.pairing[k]]
         probes.append({"probe": label, "dv_m_s": float(np.linalg.norm(dv) * 1e3), "b_miss_km": float(found.b_miss[k]),
                        "site_deg": [math.degrees(want[0]), math.degrees(want[1])], "stop": stop})

@@ -9,7 +9,7 @@ from __future__ import annotations
 import math
 from typing import Annotated, Any, ClassVar, Literal, Union
 
-from pydantic import Field, model_validator
+from pydantic import Field, ValidationInfo, field_validator, model_validator
 
 from mis.interpreter import plugins
 from mis.interpreter.model.base import Dim, Flag, MisModel, Ref
@@ -23,6 +23,8 @@ from mis.interpreter.model.types import (
     BodyName,
     Covariance,
     Duration,
+    EphemerisElements,
+    EphemerisSigma,
     Epoch,
     FlowProfile,
     Force,
@@ -40,9 +42,13 @@ from mis.interpreter.model.types import (
     Vec3Velocity,
     Velocity,
 )
+from mis.stdlib.bodies import BODIES
 
 Name = Annotated[str, Field(pattern=r"^[A-Za-z_][A-Za-z0-9_]*$")]
 VehicleRef = Annotated[str, Ref("spacecraft")]
+# a spacecraft or a vehicle a `probe_release` creates: a main probe by its name, the miniprobes of
+# a `mini` declaration by that name (all three) or as NAME_1, NAME_2, NAME_3
+FlyingRef = Annotated[str, Ref("vehicle")]
 
 
 def _plugin(kind: str) -> Any:
@@ -100,6 +106,17 @@ class BodyDecl(MisModel):
     j2: float | None = Field(None, description="Unnormalised J2 zonal coefficient.")
     gm_sigma: UncertainGM | None = Field(None, description="A-priori 1-sigma of the GM and its partition, "
                                          "e.g. `gm_sigma 1e-3 km^3/s^2 consider`.")
+    ephemeris_sigma: EphemerisSigma | None = Field(
+        None, description="A-priori 1-sigma of the body's ephemeris elements about its primary and their "
+        "partition, e.g. `ephemeris_sigma consider { a 1 km; i 1 arcsec }` (STEAP target-body ephemeris).")
+
+    @field_validator("ephemeris_sigma")
+    @classmethod
+    def _has_primary(cls, v: EphemerisSigma | None, info: ValidationInfo) -> EphemerisSigma | None:
+        name = info.data.get("name")
+        if v is not None and name in BODIES and BODIES[name].parent is None:
+            raise ValueError(f"{name} orbits no primary: it has no ephemeris elements")
+        return v
 
 
 class Engine(MisModel):
@@ -160,6 +177,20 @@ class GmValue(MisModel):
     value: GM = Field(gt=0, description="The body's GM in this world.")
 
 
+class EphemerisOffset(EphemerisElements):
+    """A body's ephemeris elements offset in the actual world (STEAP SIMUL "different ephemerides")."""
+
+    positional: ClassVar = ("body",)
+    body: BodyName
+
+    @field_validator("body")
+    @classmethod
+    def _has_primary(cls, v: str) -> str:
+        if v in BODIES and BODIES[v].parent is None:
+            raise ValueError(f"{v} orbits no primary: it has no ephemeris elements")
+        return v
+
+
 class UnmodeledAccel(MisModel):
     """A constant acceleration over an interval (STEAP DYNOS: piecewise-constant)."""
 
@@ -213,6 +244,15 @@ class World(MisModel):
     execution: ExecutionErrors | None = Field(None, description="Execution errors of this world.")
     noise_scale: float = Field(1.0, gt=0, description="Every measurement's 1-sigma noise in this world: the "
                                "assumed one times this factor (actual world only).")
+    ephemeris_offset: list[EphemerisOffset] = Field(
+        default_factory=list, description="`ephemeris_offset BODY { a 0.5 km; i 2 arcsec }`: the body's "
+        "ephemeris elements in this world (actual only) offset from the assumed ones.")
+
+    @model_validator(mode="after")
+    def _offsets_are_actual(self) -> World:
+        if self.ephemeris_offset and self.name != "actual":
+            raise ValueError("ephemeris_offset belongs to `world actual` (the assumed ephemeris is DE421)")
+        return self
 
 
 class Station(MisModel):
@@ -274,7 +314,10 @@ class Schedule(MisModel):
     plugin_lists: ClassVar = {"measurements": "measurement"}
     name: Name
     window: Window
-    vehicle: VehicleRef | None = Field(None, description="The vehicle measured (default: the only one).")
+    vehicle: FlyingRef | None = Field(
+        None, description="The vehicle measured (default: the only spacecraft): a spacecraft, or a released "
+        "probe (a main probe's name; a `mini` probe's name for all three miniprobes, or NAME_1..NAME_3), "
+        "measured along the probe's flight from its release to its stop (covariance mode).")
     measurements: list[MeasurementSpec] = Field(  # type: ignore[valid-type]
         default_factory=list, description="The measurement types, each with its station or sensor.")
 
@@ -561,6 +604,9 @@ class ProbeReleaseEvent(EventBase):
     sites: tuple[Annotated[tuple[float, float], Dim("angle")], ...] | None = Field(
         None, description="Miniprobes: three entry sites [declination, right ascension] in the body's "
         "equatorial frame: `sites [[10, 30] deg, [-5, 60] deg, [0, 90] deg]`.")
+    separation_sigma: Velocity | None = Field(
+        None, ge=0, description="1-sigma error of the separation velocity, each ICRF axis (covariance mode: "
+        "added to the velocity block of the probe's knowledge and control covariance at release).")
 
 
 class PredictEvent(EventBase):
@@ -631,6 +677,20 @@ class Scenario(MisModel):
         if name is None:
             return self.spacecraft[0] if len(self.spacecraft) == 1 else None
         return next((s for s in self.spacecraft if s.name == name), None)
+
+    def probe_vehicles(self) -> dict[str, tuple[str, tuple[str, ...]]]:
+        """The names a schedule may give to the vehicles `probe_release` creates: name -> (the probe
+        declared, the released vehicles it stands for). A main probe is its own name; a `mini`
+        declaration's name stands for its three miniprobes NAME_1..NAME_3, each also by its own name."""
+        out: dict[str, tuple[str, tuple[str, ...]]] = {}
+        for p in (p for sc in self.spacecraft for p in sc.probes):
+            if p.kind == "main":
+                out[p.name] = (p.name, (p.name,))
+            else:
+                labels = tuple(f"{p.name}_{k}" for k in (1, 2, 3))
+                out[p.name] = (p.name, labels)
+                out.update({label: (p.name, (label,)) for label in labels})
+        return out
 
 
 # declaration keyword -> (Scenario field, model class, many?)

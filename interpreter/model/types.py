@@ -203,6 +203,48 @@ class UncertainGM(Uncertain):
     sigma: GM = Field(gt=0, description="A-priori 1-sigma.")
 
 
+EPHEMERIS_ELEMENTS = ("a", "e", "i", "raan", "argp", "mean_anomaly")
+
+
+class EphemerisElements(MisModel):
+    """Osculating Keplerian elements of a body about its primary (the Moon about the Earth, a planet
+    about the Sun), mean ecliptic and equinox of J2000, mu = GM_primary + GM_body: the target-body
+    ephemeris elements of STEAP (PLND/MUND; §5.2). Any subset; the body moves at every time t to
+    r(elements(t) + δ) (mis.stdlib.ephemeris_elements)."""
+
+    a: Length | None = Field(None, description="Semi-major axis.")
+    e: float | None = Field(None, description="Eccentricity.")
+    i: Angle | None = Field(None, description="Inclination to the ecliptic.")
+    raan: Angle | None = Field(None, description="Longitude of the ascending node.")
+    argp: Angle | None = Field(None, description="Argument of periapsis.")
+    mean_anomaly: Angle | None = Field(None, description="Mean anomaly.")
+
+    def values(self) -> dict[str, float]:
+        """The elements given, by name, in EPHEMERIS_ELEMENTS order."""
+        return {k: getattr(self, k) for k in EPHEMERIS_ELEMENTS if getattr(self, k) is not None}
+
+    @model_validator(mode="after")
+    def _some(self) -> EphemerisElements:
+        if not self.values():
+            raise ValueError(f"give at least one element: {', '.join(EPHEMERIS_ELEMENTS)}")
+        return self
+
+
+class EphemerisSigma(EphemerisElements):
+    """A-priori 1-sigma of a body's ephemeris elements and their partition (STEAP (5.1), (8.4)):
+    `ephemeris_sigma consider { a 1 km; e 1e-7; i 1 arcsec }`; each element given is one parameter
+    `ephem.<Body>.<element>` of the augmented state."""
+
+    positional: ClassVar = ("partition",)
+    partition: Partition = Field("consider", description="solve_for, consider or ignore.")
+    a: Length | None = Field(None, gt=0, description="1-sigma of the semi-major axis.")
+    e: float | None = Field(None, gt=0, description="1-sigma of the eccentricity.")
+    i: Angle | None = Field(None, gt=0, description="1-sigma of the inclination.")
+    raan: Angle | None = Field(None, gt=0, description="1-sigma of the longitude of the ascending node.")
+    argp: Angle | None = Field(None, gt=0, description="1-sigma of the argument of periapsis.")
+    mean_anomaly: Angle | None = Field(None, gt=0, description="1-sigma of the mean anomaly.")
+
+
 UNCERTAIN: dict[str, type[Uncertain]] = {
     "length": UncertainLength, "velocity": UncertainVelocity, "angle": UncertainAngle, "gm": UncertainGM,
 }

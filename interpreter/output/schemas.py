@@ -85,6 +85,7 @@ MEASUREMENT: dict[str, Any] = {
         "et": {"type": "number"},
         "utc": {"type": "string"},
         "schedule": {"type": "string"},
+        "vehicle": {"type": "string", "description": "the released probe measured (absent: the main one)"},
         "kind": {"type": "string"},
         "site": {"type": "string"},
         "value": {"type": "number"},

@@ -12,6 +12,7 @@ import math
 
 import numpy as np
 import pytest
+from scenario_runs import run_text
 
 from mis.interpreter.execute import environment, run_montecarlo
 from mis.interpreter.montecarlo import read_store
@@ -19,8 +20,6 @@ from mis.interpreter.session import check_text
 from mis.stdlib import fixed_angle
 from mis.stdlib.conics import Elements, keplerian_to_cartesian
 from mis.stdlib.kepler import kepler_step
-
-from scenario_runs import run_text
 
 H = 3600.0
 R_PN = 1900.0  # the digest's test hyperbola (§4.4): r_p 1900 km, V_inf 0.85 km/s

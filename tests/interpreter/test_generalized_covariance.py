@@ -8,10 +8,10 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from scenario_runs import Capture, checked_scenario
 
 from mis.interpreter.execute import run
 from mis.interpreter.runner import unsupported
-from mis.interpreter.session import check_text
 from mis.interpreter.statistics import chi2_ppf
 
 # A translunar coast tracked for 8 h. Injection errors of 0.1 km and 0.1 m/s keep the linearised
@@ -78,26 +78,8 @@ terminate stop at T0 + 30 h
 '''
 
 
-class Covariances:
-    def __init__(self):
-        self.records = []
-
-    def state(self, *a): pass
-    def event(self, *a): pass
-    def covariance(self, vehicle, rec): self.records.append(rec)
-    def measurement(self, *a): pass
-    def residual(self, *a): pass
-    def finish(self, r): pass
-
-
-def scenario(text: str):
-    checked = check_text(text)
-    assert [d.message for d in checked.diagnostics if d.severity == "error"] == []
-    return checked.loaded.scenario
-
-
 def covariance_run(s):
-    rec = Covariances()
+    rec = Capture()
     result = run(s, "covariance", None, [rec])
     assert result.status == "ok", result.failure
     return result, rec.records
@@ -108,7 +90,7 @@ def covariance_run(s):
     "world actual { }",
     "world actual { gm_scale Moon 1; initial_covariance diag(1 km, 1 km, 1 km, 1 m/s, 1 m/s, 1 m/s) }"])
 def test_actual_equal_to_assumed_gives_the_ordinary_covariance_and_zero_mean(estimator, world):
-    result, records = covariance_run(scenario(RICH.format(estimator=estimator, world=world)))
+    result, records = covariance_run(checked_scenario(RICH.format(estimator=estimator, world=world)))
     assert len(records) > 50
     for r in records:
         p, p_actual = np.array(r["P"]), np.array(r["P_actual"])
@@ -154,7 +136,7 @@ def test_actual_mean_and_second_moment_match_a_monte_carlo_of_simulate_mode(case
     """Over SAMPLES seeds: the sample mean against mean_actual (n d^T C^-1 d ~ chi2(6)); the mean NEES
     about mean_actual with C = P_actual - mean mean^T against chi2(6n)/n; each variance against
     chi2(n-1)/(n-1) (0.999 two-sided bounds). The same samples reject the ordinary P_K (zero mean)."""
-    s = scenario(COAST.format(world=world, bias=bias))
+    s = checked_scenario(COAST.format(world=world, bias=bias))
     _, records = covariance_run(s)
     last = records[-1]
     p_actual, mean, p_k = np.array(last["P_actual"]), np.array(last["mean_actual"]), np.array(last["P"])
@@ -175,7 +157,7 @@ def test_actual_mean_and_second_moment_match_a_monte_carlo_of_simulate_mode(case
 
 def test_a_world_actual_generalized_covariance_cannot_use_is_refused_with_a_message():
     late = "world actual { unmodeled_accel [1e-9, 0, 0] km/s^2 until closest_approach(Moon) }"
-    s = scenario(COAST.format(world=late, bias=""))
+    s = checked_scenario(COAST.format(world=late, bias=""))
     found = unsupported(s, "covariance")
     assert len(found) == 1 and "`until closest_approach(Moon)`" in found[0].message
     assert found[0].span.line == 8  # the world's statement
@@ -186,13 +168,13 @@ def test_a_world_actual_generalized_covariance_cannot_use_is_refused_with_a_mess
     singular = ("world actual { initial_covariance { sigma_r 1 km; sigma_v 1 m/s; correlation "
                 "[[1, 0.9, -0.9, 0, 0, 0], [0.9, 1, 0.9, 0, 0, 0], [-0.9, 0.9, 1, 0, 0, 0], "
                 "[0, 0, 0, 1, 0, 0], [0, 0, 0, 0, 1, 0], [0, 0, 0, 0, 0, 1]] } }")
-    result = run(scenario(COAST.format(world=singular, bias="")), "covariance", None, [])
+    result = run(checked_scenario(COAST.format(world=singular, bias="")), "covariance", None, [])
     assert result.status == "failed"
     assert result.failure["message"].startswith("the actual initial covariance is not positive semi-definite")
 
     text = RICH.format(estimator="kalman", world="world actual { }").replace(
         "  law minimum_fuel\n", "  law b_plane_2\n  aimpoint biased { impact_probability 1e-3 }\n", 1)
-    found = unsupported(scenario(text), "covariance")
+    found = unsupported(checked_scenario(text), "covariance")
     assert [d.message for d in found] == [
         "covariance mode with `world actual`: midcourse 'mc1' has an aimpoint, which the generalized "
         "covariance does not cover (STEAP GENGID: every GUIDM option but the biased aimpoint)"]

@@ -166,7 +166,7 @@ def test_duplicates_and_missing_mission():
 def test_plugin_parameters_are_validated_through_the_registry():
     found = diag_at('mission "m" {\n  epoch 2026-01-01\n  propagator nbody { rtol -1; bodys [Earth] }\n}\n')
     assert (3, 22, "'rtol' must be > 0") in found
-    assert (3, 31, "unknown key 'bodys' in nbodypropagator; did you mean 'bodies'?") in found
+    assert (3, 31, "unknown key 'bodys' in propagator nbody; did you mean 'bodies'?") in found
 
 
 def test_many_errors_in_one_file_are_all_reported():

@@ -8,8 +8,8 @@ maneuvers with non-ASCII comments, a termination), starts the server over stdio,
 file, then repeatedly edits one number in the middle of the file (after a pause longer than
 the server's debounce, as a user pausing after an edit) and times the diagnostics; and
 times completion requests at several places. It prints medians and the ratio to the goal.
-It also times an edit that makes a syntax error (a file with an error is parsed whole, for
-the error recovery to be exactly `mis check`'s), and a burst of edits 30 ms apart, timed
+It also times an edit that makes a syntax error (the error is recovered from within its
+top-level chunk and every unchanged chunk is reused, as `mis check` parses chunk by chunk), and a burst of edits 30 ms apart, timed
 from the last one, which includes the debounce by design.
 
 Talks plain JSON-RPC over the pipes, so the timings include only the server's own work and
@@ -179,8 +179,8 @@ async def bench(lines: int, repeats: int, server: list[str]) -> dict[str, float]
         await client.event(version).wait()
         change_ms.append((client.diagnostics[version] - start) * 1000)
 
-    # an edit that breaks the syntax (a stray '@'), then the edit that repairs it: a file with a
-    # syntax error is parsed whole, for the error recovery to be exactly mis check's
+    # an edit that breaks the syntax (a stray '@'), then the edit that repairs it: only the
+    # chunk with the error is parsed again (lsp/incremental.py)
     broken_ms = []
     for _ in range(max(3, repeats // 3)):
         for text_in, end_char in (("@", pos["character"]), ("", pos["character"] + 1)):
@@ -285,7 +285,7 @@ def main() -> None:
         )
     print(
         f"{'an edit making a syntax error':34s} median {r['broken_ms']:7.1f} ms  "
-        f"= {r['broken_ms'] / GOAL_MS:.2f} x the goal (a file with an error is parsed whole)"
+        f"= {r['broken_ms'] / GOAL_MS:.2f} x the goal (only the edited chunk is parsed again)"
     )
     print(
         f"{'burst (5 edits 30 ms apart)':34s} median {r['burst_ms']:7.1f} ms after the last edit "

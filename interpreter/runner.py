@@ -104,6 +104,8 @@ class Runner:
 
     # -- records
     def _emit_states(self, v: Vehicle, arc: Arc, t_end: float) -> None:
+        if not self.recorders:  # a Monte Carlo sample: nothing to evaluate the arc for
+            return
         step = self.ctx.scenario.output.state_step
         span = t_end - arc.t0
         n = max(1, int(np.ceil(abs(span) / step)))

@@ -220,6 +220,10 @@ class SqrtCovariance:
     def from_matrix(cls, p: np.ndarray, names: Sequence[str] | None = None) -> SqrtCovariance:
         """Cholesky factor of `p` over its non-zero variances (zero rows stay zero); a singular but
         positive semi-definite `p` falls back to its eigen-decomposition."""
+        if np.shape(p) == (1, 1):  # one scalar measurement's noise, the common case
+            value = float(p[0][0])
+            if math.isfinite(value) and value >= 0.0:
+                return cls(np.array([[math.sqrt(value)]]))
         p = check_covariance(p, names)
         live = np.diag(p) > 0.0
         s = np.zeros_like(p)

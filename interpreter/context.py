@@ -67,6 +67,10 @@ class RunContext:
         for r in self.recorders:
             r.measurement(site, record)
 
+    def emit_residual(self, site: str, record: dict[str, Any]) -> None:
+        for r in self.recorders:
+            r.residual(site, record)
+
     def emit_state(self, vehicle: str, et: float, x: np.ndarray) -> None:
         """Record the state of another vehicle (a released probe)."""
         if self.emit is not None:

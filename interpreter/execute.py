@@ -9,7 +9,7 @@ import numpy as np
 
 from mis.interpreter.context import Failure, RunContext, Vehicle
 from mis.interpreter.generalized import ActualLayer
-from mis.interpreter.graph import build
+from mis.interpreter.graph import EventGraph, build
 from mis.interpreter.handlers.zero_iterate import solve_initial_states
 from mis.interpreter.model.scenario import Scenario
 from mis.interpreter.navigation import CovarianceLayer
@@ -45,6 +45,19 @@ def make_propagator_for(s: Scenario):
     return make_propagator
 
 
+WINDOW_MARGIN = 86400.0  # s, either side of the reach
+
+
+def reach(s: Scenario, graph: EventGraph, start: float) -> tuple[float, float]:
+    """The span a run can reach, for the ephemeris refits of its shifted environments: from the
+    earliest known epoch to the latest known one or the last stop the runner may look for a
+    geometric event at (start + max_duration), plus the max_duration a handler (a midcourse's
+    targeting, a prediction, a probe release) may propagate on from a stop; a day's margin."""
+    known = [start, graph.t0, *(n.et for n in graph.nodes.values() if n.et is not None)]
+    d = s.mission.max_duration
+    return min(known) - WINDOW_MARGIN, max(*known, start + d) + d + WINDOW_MARGIN
+
+
 def run(s: Scenario, mode: str, out: Path | None, recorders: list[Recorder] | None = None, *,
         seed: int = 0, index: int = 0, solved: dict | None = None) -> RunResult:
     """Run a scenario in `mode`; with `out`, write out/run.mcap and out/summary.json. A simulation
@@ -68,6 +81,7 @@ def run(s: Scenario, mode: str, out: Path | None, recorders: list[Recorder] | No
             return failed_before_start(s, mode, e, recs)
     graph = build(s, t0, {name: v.et for name, v in solved.items()})
     start = min((n.et for n in graph.nodes.values() if n.kind == "initial" and n.et is not None), default=t0)
+    env.window = reach(s, graph, start)  # a shifted ephemeris is refit there only
     ctx = RunContext(s, mode, env, propagator, vehicle, start, s.mission.center, graph=graph,
                      make_propagator=make_propagator, solved=solved)
     if mode in ("covariance", "simulate"):

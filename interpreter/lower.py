@@ -455,6 +455,9 @@ class Lowering:
         kind = cls.model_fields.get("kind")
         if kind is not None and kind.default:
             return str(kind.default)
+        representation = cls.model_fields.get("representation")
+        if representation is not None and get_args(representation.annotation):  # state keplerian
+            return f"state {get_args(representation.annotation)[0]}"
         if isinstance(getattr(cls, "where", None), str):  # a plugin's parameters (interpreter/plugins.py)
             return cls.where
         name = cls.__name__.removesuffix("Decl")  # BodyDecl -> body, EphemerisSigma -> ephemeris_sigma

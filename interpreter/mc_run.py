@@ -56,9 +56,20 @@ def sample(job: Job, index: int) -> dict[str, Any]:
                              "nees_final": sim["final"]["nees"],
                              "estimation_error_final": sim["final"]["estimation_error"],
                              "parameters": sim["parameters"]}
+        probes = probe_simulations(result.events)
+        if probes:
+            out["simulation"]["probes"] = probes
     if result.failure is not None:
         out["failure"] = result.failure
     return out
+
+
+def probe_simulations(events: list[dict[str, Any]]) -> dict[str, Any]:
+    """Each released probe's `nees` and `estimation_error` at its stop (its stop's `simulation`)."""
+    from mis.interpreter.statistics import probe_stops
+
+    return {name: {k: stop["simulation"][k] for k in ("nees", "estimation_error")}
+            for name, stop in probe_stops(events).items() if "simulation" in stop}
 
 
 KEEP = ("name", "kind", "et", "utc", "dv_m_s", "dv_km_s", "fuel_kg", "burn_s", "mass_kg", "bplane", "elements",

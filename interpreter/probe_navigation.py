@@ -11,6 +11,16 @@ its schedules, station locations, GMs) start from their priors. The probe is the
 second navigation.CovarianceLayer: the same estimator and measurement plugins, its plan made of
 the schedules that name it, P predicted with the probe's STM between measurements. Measurements
 planned before the release or after the probe's stop are not processed and are counted.
+
+In simulate mode ([S PROBS]) the probe also carries a simulation.SampleLayer of its own over its
+filter: its nominal X̃ is the released one (the bus's nominal plus the release ΔV), its estimate
+δX̂ the bus's (the state part; its own parameters' estimates start at 0) and its actual state the
+bus's plus the release ΔV and a separation error δΔV ~ N(0, separation_sigma² I), so that
+δe = δX̂ − δX = δe_bus − [0; δΔV] at the release, of covariance P_K⁰ above. The probe flies in the
+bus's actual world (the actual propagator with the drawn GMs and ephemeris, the displaced stations,
+the unmodeled accelerations and dynamic noise); the biases of its own schedules are drawn from their
+priors. Its draws come from a generator of its own, numpy.random.default_rng(SeedSequence([seed,
+index], spawn_key=the name's bytes)), so the bus's stream is that of a run without the probe.
 """
 
 from __future__ import annotations
@@ -21,12 +31,14 @@ import numpy as np
 
 from mis.interpreter.context import Failure, RunContext, bplane_record, bplane_sigmas
 from mis.interpreter.navigation import CovarianceLayer, NavigationError, probe_schedules
+from mis.interpreter.simulation import SampleLayer
 from mis.stdlib.propagators.base import Arc
 
 
 def navigates(ctx: RunContext) -> bool:
-    """Released probes are navigated in covariance mode, once the bus's covariance exists."""
-    return ctx.nav is not None and ctx.nav.started and ctx.sample is None
+    """Released probes are navigated in covariance and simulate modes, once the bus's covariance
+    exists (and in simulate mode its actual state)."""
+    return ctx.nav is not None and ctx.nav.started and (ctx.sample is None or ctx.sample.x_actual is not None)
 
 
 def release_covariance(ctx: RunContext, separation_sigma: float | None,
@@ -40,10 +52,11 @@ def release_covariance(ctx: RunContext, separation_sigma: float | None,
     return p_k, p_c
 
 
-def navigate(ctx: RunContext, vehicle: str, arc: Arc, body: str, p_k: np.ndarray,
-             p_c: np.ndarray) -> dict[str, Any]:
+def navigate(ctx: RunContext, vehicle: str, arc: Arc, body: str, p_k: np.ndarray, p_c: np.ndarray,
+             separation_sigma: float | None = None) -> dict[str, Any]:
     """Carry the probe's covariance along `arc` (release to stop) through its scheduled measurements,
-    writing /covariance/<vehicle> and /measurement/<site>; the report at the stop."""
+    writing /covariance/<vehicle> and /measurement/<site> (in simulate mode also the probe's sample
+    and /residual/<site>); the stop record's `covariance` (and `simulation`)."""
     try:
         layer = CovarianceLayer(ctx.scenario, ctx.graph, ctx.env, ctx.make_propagator,
                                 probe_schedules(ctx.scenario, vehicle))
@@ -51,22 +64,32 @@ def navigate(ctx: RunContext, vehicle: str, arc: Arc, body: str, p_k: np.ndarray
         raise Failure(f"probe '{vehicle}': {e}", arc.t0, vehicle) from None
     layer.start(p_k)
     layer.p_control[:6, :6] = p_c
+    sample, ddv = (None, None) if ctx.sample is None else release_sample(ctx, vehicle, layer, arc,
+                                                                         separation_sigma)
     first = layer.next
     layer.skip_before(arc.t0)
     before = layer.next - first
     ctx.emit_covariance(vehicle, layer.record(arc.t0))
     t, x = arc.t0, arc.state(arc.t0)
+    moved = False  # an extended filter has moved the probe's nominal off its arc
     try:
         while (t_m := layer.due(arc.t1)) is not None:
-            x = _advance(ctx, layer, t, x, t_m, arc)
+            x = _advance(ctx, layer, sample, t, x, t_m, arc, moved)
             t = t_m
-            records, _ = layer.measure(t, ctx.shift(x, t, ctx.propagator.center, "Earth"))
+            x_actual = ctx.shift(sample.x_actual, t, ctx.propagator.center, "Earth") if sample else None
+            x_earth = ctx.shift(x, t, ctx.propagator.center, "Earth")
+            records, residuals = layer.measure(t, x_earth, sample, x_actual)
             for rec in records:
                 ctx.emit_measurement(rec["site"], {**rec, "vehicle": vehicle})
+            for rec in residuals:
+                ctx.emit_residual(rec["site"], {**rec, "vehicle": vehicle})
+            if residuals and ctx.scenario.mission.estimator.extended:  # the nominal follows the estimate
+                shift = sample.recenter()
+                x, moved = x + np.array(shift["shift_km"] + shift["shift_km_s"]), True
             if records:
                 ctx.emit_covariance(vehicle, layer.record(t))
         if arc.t1 != t:
-            _advance(ctx, layer, t, x, arc.t1, arc)
+            x = _advance(ctx, layer, sample, t, x, arc.t1, arc, moved)
             ctx.emit_covariance(vehicle, layer.record(arc.t1))
     except NavigationError as e:
         raise Failure(f"probe '{vehicle}': {e}", e.et, e.event) from None
@@ -81,15 +104,63 @@ def navigate(ctx: RunContext, vehicle: str, arc: Arc, body: str, p_k: np.ndarray
         out["bplane"] = {**bplane_sigmas(ctx, body, arc.t1, arc.x1, "ecliptic", pk),
                          "control": bplane_sigmas(ctx, body, arc.t1, arc.x1, "ecliptic",
                                                   np.asarray(layer.p_control)[:6, :6])}
+    if sample is None:
+        return {"covariance": out}
+    return {"covariance": out, "simulation": simulation_report(sample, x, ddv, ctx.sample.parameters)}
+
+
+def probe_generator(seed: int, index: int, vehicle: str) -> np.random.Generator:
+    """The probe's own random numbers: a child stream of the sample's default_rng([seed, index])
+    (numpy's SeedSequence spawn keys), keyed by the probe's name, so the bus's are untouched."""
+    return np.random.default_rng(np.random.SeedSequence([seed, index], spawn_key=tuple(vehicle.encode())))
+
+
+def release_sample(ctx: RunContext, vehicle: str, layer: CovarianceLayer, arc: Arc,
+                   separation_sigma: float | None) -> tuple[SampleLayer, np.ndarray]:
+    """[S PROBS] The probe's sample at release (module docstring): X = X_bus + (X̃ − X̃_bus) + [0; δΔV],
+    δX̂ = δX̂_bus (state part); the separation error δΔV is drawn first, then the probe's own
+    parameters. Returns the sample and δΔV."""
+    bus, v = ctx.sample, ctx.vehicle
+    rng = probe_generator(ctx.seed, ctx.sample_index, vehicle)
+    sample = SampleLayer(layer, rng, bus.actual_propagator, bus.world, actual_env=bus.actual_env,
+                         world_env=bus.world_env)
+    ddv = rng.normal(0.0, separation_sigma, 3) if separation_sigma else np.zeros(3)
+    sample.x_actual = bus.x_actual + (arc.state(arc.t0) - v.x) + np.concatenate([np.zeros(3), ddv])
+    sample.dx_hat = np.zeros(layer.layout.estimated.stop)
+    sample.dx_hat[:6] = bus.dx_hat[:6]
+    sample.draw_parameters(shared=bus.parameters)  # no propagator is rebuilt: the GMs are the bus's
+    return sample, ddv
+
+
+def simulation_report(sample: SampleLayer, x_nominal: np.ndarray, ddv: np.ndarray,
+                      shared: dict[str, float]) -> dict[str, Any]:
+    """The probe's sample at its stop: δX, δX̂, δe = δX̂ − δX (6.13), NEES against the probe's P_K with
+    its χ²(6) bounds, the NIS of its residuals, the separation error and its own drawn parameters."""
+    from mis.interpreter import statistics
+
+    out: dict[str, Any] = sample.deviations(x_nominal)
+    check = statistics.chi2_consistency([out["nees"]], 6)
+    lo, hi = check["step_bounds"]
+    out.update(nees_bounds=[lo, hi], nees_consistent=bool(lo <= out["nees"] <= hi),
+               confidence=check["confidence"])
+    ratios = np.array([r["ratio"] for r in sample.residuals])
+    out["residuals"] = int(ratios.size)
+    if ratios.size:
+        out["nis"] = statistics.chi2_consistency(ratios * ratios, 1)
+    out["separation_error_m_s"] = [float(c) * 1e3 for c in ddv]
+    out["parameters"] = {k: v for k, v in sample.parameters.items() if k not in shared}
     return out
 
 
-def _advance(ctx: RunContext, layer: CovarianceLayer, t0: float, x0: np.ndarray, t1: float,
-             arc: Arc) -> np.ndarray:
-    """Predict the probe's covariance from t0 to t1 with the STM of its propagation from x0; the
-    state at t1 is the probe arc's (one trajectory for the states and the covariance)."""
+def _advance(ctx: RunContext, layer: CovarianceLayer, sample: SampleLayer | None, t0: float, x0: np.ndarray,
+             t1: float, arc: Arc, moved: bool) -> np.ndarray:
+    """Predict the probe's covariance (and its sample) from t0 to t1 with the STM of its propagation
+    from x0; the state at t1 is the probe arc's (one trajectory for the states and the covariance),
+    unless an extended filter has moved the nominal off it."""
     if t1 == t0:
         return x0
-    phi = ctx.propagator.propagate(t0, x0, t1, stm=True).stm
-    layer.advance(t0, x0, t1, phi)
-    return arc.state(t1)
+    step = ctx.propagator.propagate(t0, x0, t1, stm=True)
+    phi_a = layer.advance(t0, x0, t1, step.stm)
+    if sample is not None and phi_a is not None:
+        sample.advance(t0, t1, phi_a)
+    return step.x1 if moved else arc.state(t1)

@@ -11,6 +11,10 @@ Carried, after steap-overview §5:
   acceleration acts; at the end of each piece it is folded into X, so the deviation it has made
   is carried on by the actual dynamics (STEAP's ω, carried on as free drift, puts the truth off
   any trajectory: after a lunar flyby its drift is far outside the filter's covariance);
+- the dynamic noise: over each interval the filter predicts across, a state kick w ~ N(0, Q'(Δt))
+  added to X at its end, Q' of STEAP (5.23)/(8.44) with the actual world's `dynamic_noise`, else
+  the assumed world's (as the generalized covariance takes it), Δt the filter's; nothing is drawn
+  without dynamic noise (nor with K = 0), so such a sample's random numbers are as before;
 - the actual parameters: every declared uncertain parameter (solve_for, consider and ignore alike;
   ignore parameters exist only in the actual world) drawn once from its prior N(0, σ²): the
   actual dynamics fly with GM + δ (a GM the actual world gives is that value, not drawn, as in the
@@ -31,7 +35,7 @@ import numpy as np
 
 from mis.interpreter.model.scenario import ExecutionErrors, Scenario, World
 from mis.interpreter.navigation import CovarianceLayer, NavigationError
-from mis.stdlib import bplane
+from mis.stdlib import bplane, estimation
 from mis.stdlib.environment import Environment
 from mis.stdlib.execution import ExecutionErrorModel, sample_execution_errors
 from mis.stdlib.timescales import et_to_iso
@@ -50,7 +54,7 @@ def actual_environment(s: Scenario, env: Environment) -> Environment:
     if w is None:
         return env
     out = Environment(env.ephemeris, {**env.gm_values, **{g.body: g.value for g in w.gm}},
-                      {g.body: g.factor for g in w.gm_scale}, env.radii, env.soi_radii)
+                      {g.body: g.factor for g in w.gm_scale}, env.radii, env.soi_radii, env.window)
     offsets = ephemeris_offsets(w)
     return out.shifted(offsets) if offsets else out
 
@@ -170,11 +174,15 @@ class SampleLayer:
         return {"injection_error_km": [float(c) for c in error[:3]],
                 "injection_error_km_s": [float(c) for c in error[3:]]}
 
-    def draw_parameters(self) -> None:
+    def draw_parameters(self, shared: dict[str, float] | None = None) -> None:
         """The actual parameters, δ ~ N(0, σ²) each, in the order of their declaration; the actual
-        propagator then flies with the drawn GMs."""
+        propagator then flies with the drawn GMs. `shared`: deviations the actual world already has
+        (a released probe flies in its bus's world: interpreter/probe_navigation.py), kept as they are."""
         env = self.actual_env
         for p in self.nav.params:
+            if shared is not None and p.name in shared:
+                self.parameters[p.name] = shared[p.name]
+                continue
             if p.name.startswith("gm.") and env is not None and env.gm(p.body) != self.nav.env.gm(p.body):
                 continue  # the actual world gives this GM: known, not drawn (generalized.ActualLayer)
             if p.name in ephemeris_offsets(self.world):
@@ -189,7 +197,7 @@ class SampleLayer:
     # -- between stops
     def advance(self, t0: float, t1: float, phi_a: np.ndarray) -> None:
         """δX̂⁻ = Φ_A δX̂⁺ (6.9)-(6.10); the actual state through the actual dynamics and the
-        unmodeled accelerations (6.1), DYNOS."""
+        unmodeled accelerations (6.1), DYNOS, and the dynamic noise's kick at t1 (dynamic_kick)."""
         e = self.nav.layout.estimated
         self.dx_hat = phi_a[e, e] @ self.dx_hat
         if np.any(self.offset):
@@ -201,7 +209,25 @@ class SampleLayer:
                 raise NavigationError(f"the actual trajectory hits {arc.stopped_by.spec.body} at "
                                       f"{et_to_iso(arc.t1)}", arc.t1, "actual")
             x = arc.x1 + self._unmodeled(a, b)  # X = Z + ω (6.1), ω folded into X at once
-        self.x_actual = x
+        kick = self.dynamic_kick(t0, t1)
+        self.x_actual = x if kick is None else x + kick
+
+    def dynamic_noise(self) -> Any:
+        """K1..K3 of the actual world's dynamic noise: its own, else the assumed world's (the
+        generalized covariance's Q', generalized.ActualLayer); None without any."""
+        if self.world is not None and self.world.dynamic_noise is not None:
+            return self.world.dynamic_noise
+        return self.nav.noise
+
+    def dynamic_kick(self, t0: float, t1: float) -> np.ndarray | None:
+        """w ~ N(0, Q'(Δt)) over the filter's interval [t0, t1], Q' = diag(K Δt⁴/4, K Δt²) of
+        STEAP (5.23) (the filter's model x_k+1 = Φ x_k + q_k, (5.2), made true); None, drawing
+        nothing, without dynamic noise."""
+        k = self.dynamic_noise()
+        if k is None or not np.any(np.asarray(k, dtype=float)):
+            return None
+        q = np.diag(estimation.dynamic_noise(k, abs(t1 - t0)))
+        return np.sqrt(q) * self.rng.standard_normal(6)
 
     def _intervals(self) -> list[tuple[float, float, np.ndarray]]:
         return unmodeled_intervals(self.world, self.nav.static_time)

@@ -377,9 +377,38 @@ def montecarlo_summary(results: Sequence[Mapping[str, Any]], seed: int, criteria
         "samples": len(results), "seed": seed, "failures": sum(1 for r in results if r.get("status") != "ok"),
         "failure_reasons": failure_reasons(results), "success": success(results, criteria, confidence),
         "events": event_statistics(results)}
+    probes = probe_statistics(results, confidence)
+    if probes:
+        block["probes"] = probes
     if covariance_summary is not None:
         block["covariance_comparison"] = compare_with_covariance(block, covariance_summary, confidence)
     return block
+
+
+def probe_statistics(results: Sequence[Mapping[str, Any]],
+                     confidence: float = 0.95) -> dict[str, dict[str, Any]]:
+    """Per released probe, over the ok samples (their `simulation.probes`): the χ²(6) consistency of
+    the NEES at the probe's stop (chi2_consistency) and the sample mean and σ of its estimation
+    error."""
+    rows: dict[str, list[Mapping[str, Any]]] = {}
+    for r in results:
+        if r.get("status") == "ok":
+            for name, p in ((r.get("simulation") or {}).get("probes") or {}).items():
+                rows.setdefault(name, []).append(p)
+    out: dict[str, dict[str, Any]] = {}
+    for name, found in rows.items():
+        e = np.array([p["estimation_error"]["r_km"] + p["estimation_error"]["v_km_s"] for p in found],
+                     dtype=float)
+        mean, cov = sample_covariance(e)
+        sigma = np.sqrt(np.diag(cov)) if cov is not None else None
+        nees = [math.nan if p["nees"] is None else p["nees"] for p in found]  # null: a singular P_K
+        out[name] = {"n": len(found), "nees": chi2_consistency(nees, 6, confidence),
+                     "estimation_error": {
+                         "mean_r_km": [float(c) for c in mean[:3]],
+                         "mean_v_km_s": [float(c) for c in mean[3:]],
+                         "sigma_r_km": None if sigma is None else [float(c) for c in sigma[:3]],
+                         "sigma_v_km_s": None if sigma is None else [float(c) for c in sigma[3:]]}}
+    return out
 
 
 # --- Monte Carlo against covariance mode ----------------------------------------------------------------
@@ -433,7 +462,35 @@ def compare_with_covariance(block: Mapping[str, Any], covariance_summary: Mappin
                     entry[f"target_errors.{group}.{q}"] = c
         if entry:
             out[name] = entry
-    return {"confidence": confidence, "events": out}
+    probes = {}
+    for name, stop in probe_stops(event_records(covariance_summary).values()).items():
+        stats = (block.get("probes") or {}).get(name) or {}
+        mc, predicted = stats.get("estimation_error") or {}, stop.get("covariance") or {}
+        n = stats.get("n", 0)
+        entry = {}
+        for key in ("sigma_r_km", "sigma_v_km_s"):
+            for i, (s, q) in enumerate(zip(mc.get(key) or [], predicted.get(key) or [], strict=False)):
+                c = _sigma_comparison(s, q, n, confidence)
+                if c is not None:
+                    entry[f"estimation_error.{key}.{i}"] = c
+        if entry:
+            probes[name] = entry
+    out_block: dict[str, Any] = {"confidence": confidence, "events": out}
+    if probes:  # each probe's estimation-error σ at its stop over its knowledge σ of covariance mode
+        out_block["probes"] = probes
+    return out_block
+
+
+def probe_stops(events: Iterable[Mapping[str, Any]]) -> dict[str, Mapping[str, Any]]:
+    """The stop record of every released probe by its name (a main probe's `probe_stop`, each
+    miniprobe's `stop`), from a run's events."""
+    out: dict[str, Mapping[str, Any]] = {}
+    for e in events:
+        if isinstance(e.get("probe_stop"), Mapping):
+            out[str(e["probe"])] = e["probe_stop"]
+        for m in e.get("miniprobes") or []:
+            out[str(m["probe"])] = m["stop"]
+    return out
 
 
 def _sigma_comparison(mc: Any, predicted: Any, n: int, confidence: float) -> dict[str, Any] | None:

@@ -23,6 +23,8 @@ class Environment:
     gm_scales: Mapping[str, float] = field(default_factory=dict)  # body -> factor
     radii: Mapping[str, float] = field(default_factory=dict)
     soi_radii: Mapping[str, float] = field(default_factory=dict)
+    # (t0, t1) ET s: the span a run can reach, where `shifted` refits an ephemeris (None: all of it)
+    window: tuple[float, float] | None = None
 
     def body(self, name: str) -> Body:
         return BODIES[name]
@@ -49,7 +51,8 @@ class Environment:
 
         "ephem.<Body>.<element>" offsets the body's osculating elements about its primary (a, e, i,
         raan, argp, mean_anomaly; STEAP PLND/MUND): the ephemeris is refit with the body at
-        r(elements(t) + δ) (mis.stdlib.ephemeris_elements), the Earth–Moon barycentre kept."""
+        r(elements(t) + δ) (mis.stdlib.ephemeris_elements), the Earth–Moon barycentre kept; with
+        a `window`, on the records that overlap it only (outside, the body is not moved)."""
         gm_values, gm_scales = dict(self.gm_values), dict(self.gm_scales)
         offsets: dict[str, np.ndarray] = {}
         for name, delta in deltas.items():
@@ -64,5 +67,5 @@ class Environment:
                 raise ValueError(f"not a dynamic parameter an environment can shift: {name!r}")
         ephemeris = self.ephemeris
         if offsets:
-            ephemeris = ephemeris_elements.offset_ephemeris(ephemeris, offsets)
+            ephemeris = ephemeris_elements.offset_ephemeris(ephemeris, offsets, self.window)
         return replace(self, ephemeris=ephemeris, gm_values=gm_values, gm_scales=gm_scales)

@@ -8,7 +8,10 @@ constants). An offset δ of them moves the body at every time t to r'(t) = r(ele
 - `offset_ephemeris`: an Ephemeris with the offsets applied. The displacement r(el + δ) − r(el)
   is evaluated at the Chebyshev nodes of every record of the segments that carry the body and
   fitted at the segments' degree, and added to their coefficients; every propagator (they read
-  packed segments) and every model then sees the moved body, and nothing else changes.
+  packed segments) and every model then sees the moved body, and nothing else changes. With a
+  `window` (t0, t1), only the records that overlap it are refit (each record's fit depends on
+  its own nodes alone, so inside the window the result is the full refit's); outside it the
+  body is where `eph` has it, so a run must stay inside its window (interpreter/execute.py).
 - The Earth–Moon pair moves about its barycentre: the Earth–Moon vector takes the displacement,
   split between the segments (3, 301) and (3, 399) in the mass ratio, so the barycentre (0, 3)
   stays. A body about the Sun moves with its system barycentre (its first segment from the
@@ -167,32 +170,45 @@ def _fit_matrix(k: int) -> tuple[np.ndarray, np.ndarray]:
     return u, fit
 
 
-def _nodes(eph: Ephemeris, body: str, seg: Segment) -> tuple[np.ndarray, np.ndarray]:
-    """The osculating elements of `body` at the Chebyshev nodes of every record of `seg`, and the
+def records_in(seg: Segment, window: tuple[float, float] | None) -> slice:
+    """The records of `seg` that overlap `window` (t0, t1) (ET s; all of them without one)."""
+    n_rec = seg.coefficients.shape[0]
+    if window is None:
+        return slice(0, n_rec)
+    lo = int(np.clip(np.floor((window[0] - seg.init) / seg.intlen), 0, n_rec - 1))
+    hi = int(np.clip(np.floor((window[1] - seg.init) / seg.intlen) + 1, lo + 1, n_rec))
+    return slice(lo, hi)
+
+
+def _nodes(eph: Ephemeris, body: str, seg: Segment, records: slice) -> tuple[np.ndarray, np.ndarray]:
+    """The osculating elements of `body` at the Chebyshev nodes of the `records` of `seg`, and the
     positions (ecliptic) they give: cached on `eph`, since every offset of it starts from them."""
     n_rec, _, k = seg.coefficients.shape
-    key = (body, seg.init, seg.intlen, n_rec, k)
+    key = (body, seg.init, seg.intlen, n_rec, k, records.start, records.stop)
     store = eph.__dict__.setdefault("_element_nodes", {})
     if key not in store:
         u, _ = _fit_matrix(k)
-        ets = seg.init + (np.arange(n_rec)[:, None] + 0.5 * (u[None, :] + 1.0)) * seg.intlen
+        index = np.arange(records.start, records.stop)
+        ets = seg.init + (index[:, None] + 0.5 * (u[None, :] + 1.0)) * seg.intlen
         el = elements(eph, body, np.clip(ets, eph.et_min, eph.et_max).ravel())
         store[key] = (el, positions(el))
     return store[key]
 
 
-def _refit(eph: Ephemeris, seg: Segment, body: str, delta: np.ndarray) -> np.ndarray:
-    """The coefficients (records, 3, k) of the displacement on the records of `seg`."""
-    n_rec, _, k = seg.coefficients.shape
-    el, r0 = _nodes(eph, body, seg)
-    d = ((positions(el + delta) - r0) @ ecliptic_j2000()).reshape(n_rec, k, 3)
+def _refit(eph: Ephemeris, seg: Segment, body: str, delta: np.ndarray, records: slice) -> np.ndarray:
+    """The coefficients (len(records), 3, k) of the displacement on the `records` of `seg`."""
+    k = seg.coefficients.shape[2]
+    el, r0 = _nodes(eph, body, seg, records)
+    d = ((positions(el + delta) - r0) @ ecliptic_j2000()).reshape(records.stop - records.start, k, 3)
     return np.einsum("jq,rqa->raj", _fit_matrix(k)[1], d)
 
 
-def offset_ephemeris(eph: Ephemeris, offsets: Mapping[str, np.ndarray]) -> Ephemeris:
+def offset_ephemeris(eph: Ephemeris, offsets: Mapping[str, np.ndarray],
+                     window: tuple[float, float] | None = None) -> Ephemeris:
     """`eph` with the elements of each body moved by its δ (6,), in ELEMENTS order: every offset
-    is evaluated on `eph` (so they add), over the whole span of the ephemeris."""
-    extra: dict[tuple[int, int], np.ndarray] = {}
+    is evaluated on `eph` (so they add), on the records that overlap `window` (t0, t1) (ET s),
+    else over the whole span of the ephemeris; every other record is left as it is."""
+    extra: dict[tuple[int, int], tuple[slice, np.ndarray]] = {}
     for body, delta in offsets.items():
         delta = np.asarray(delta, dtype=float)
         if delta.shape != (6,):
@@ -202,17 +218,20 @@ def offset_ephemeris(eph: Ephemeris, offsets: Mapping[str, np.ndarray]) -> Ephem
         fitted: dict[tuple, np.ndarray] = {}  # by record grid: the Earth-Moon pair shares one
         for key, weight in shift_weights(eph, body).items():
             seg = eph.segments[key]
+            records = records_in(seg, window)
             grid = (seg.init, seg.intlen, seg.coefficients.shape)
             if grid not in fitted:
-                fitted[grid] = _refit(eph, seg, body, delta)
+                fitted[grid] = _refit(eph, seg, body, delta, records)
             add = weight * fitted[grid]
-            extra[key] = extra[key] + add if key in extra else add
+            extra[key] = (records, extra[key][1] + add if key in extra else add)  # one window: one slice
     if not extra:
         return eph
     segments = dict(eph.segments)
-    for key, add in extra.items():
+    for key, (records, add) in extra.items():
         seg = segments[key]
-        segments[key] = Segment(seg.init, seg.intlen, seg.coefficients + add)
+        coefficients = seg.coefficients.copy()
+        coefficients[records] += add
+        segments[key] = Segment(seg.init, seg.intlen, coefficients)
     return Ephemeris.from_segments(segments, eph.et_min, eph.et_max)
 
 

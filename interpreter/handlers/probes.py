@@ -5,8 +5,8 @@ entry sphere, or a time) with its own `/state/<probe>` stream, as MPPROP does: t
 is untouched. Three miniprobes are released by the spinning bus (ΔV = ω × ℓ, MINIQ) with the
 release controls (roll angle, tangential speed, spin axis) found by minimum-miss targeting of
 their entry sites (GAUSLS), each then propagated to entry with its own stream. In covariance
-mode each probe's covariance is carried along its flight with its own schedules
-(interpreter/probe_navigation.py).
+and simulate modes each probe's covariance (and in simulate mode its actual state and estimate)
+is carried along its flight with its own schedules (interpreter/probe_navigation.py).
 """
 
 from __future__ import annotations
@@ -55,10 +55,11 @@ def _stop_spec(ctx: RunContext, e: ProbeReleaseEvent, body: str) -> tuple[EventS
 
 
 def _fly(ctx: RunContext, name: str, mass: float, x0: np.ndarray, spec: EventSpec | None, t_stop: float,
-         body: str, covariance: tuple[np.ndarray, np.ndarray] | None = None) -> dict[str, Any]:
+         body: str, covariance: tuple[np.ndarray, np.ndarray] | None = None,
+         separation_sigma: float | None = None) -> dict[str, Any]:
     """Propagate a released probe to its stop, emitting its states; its stop record. With the
-    probe's (P_K, P_C) at release (covariance mode), its navigation to the stop
-    (interpreter/probe_navigation.py) is in the record's `covariance`."""
+    probe's (P_K, P_C) at release (covariance and simulate modes), its navigation to the stop
+    (interpreter/probe_navigation.py) is in the record's `covariance` (and `simulation`)."""
     v = ctx.vehicle
     arc = ctx.propagator.propagate(v.et, x0, t_stop, events=[spec] if spec is not None else [])
     step = ctx.scenario.output.state_step
@@ -81,7 +82,7 @@ def _fly(ctx: RunContext, name: str, mass: float, x0: np.ndarray, spec: EventSpe
                     "dec_deg": math.degrees(math.asin(site[2] / r)),
                     "ra_deg": math.degrees(math.atan2(site[1], site[0]))}
     if covariance is not None:
-        out["covariance"] = probe_navigation.navigate(ctx, name, arc, body, *covariance)
+        out.update(probe_navigation.navigate(ctx, name, arc, body, *covariance, separation_sigma))
     return out
 
 
@@ -91,7 +92,8 @@ def _main(ctx: RunContext, e: ProbeReleaseEvent, name: str, mass: float, body: s
     spec, t_stop = _stop_spec(ctx, e, body)
     cov = probe_navigation.release_covariance(ctx, e.separation_sigma, False) \
         if probe_navigation.navigates(ctx) else None
-    stop = _fly(ctx, name, mass, v.x + np.concatenate([np.zeros(3), dv]), spec, t_stop, body, cov)
+    stop = _fly(ctx, name, mass, v.x + np.concatenate([np.zeros(3), dv]), spec, t_stop, body, cov,
+                e.separation_sigma)
     if v.mass is not None:
         v.mass -= mass
     return {"probe": name, "probe_kind": "main", "dv_m_s": float(np.linalg.norm(dv) * 1e3), "mass_kg": v.mass,
@@ -109,7 +111,10 @@ def _minis(ctx: RunContext, e: ProbeReleaseEvent, name: str, mass: float, body: 
         site_frame=frames.body_equatorial(body, v.et) if body in frames.IAU_ROTATION else np.eye(3),
         mu=ctx.env.gm(body), pole=bplane.ecliptic_pole_icrf(),
         body_state=lambda b, t: np.zeros(6) if b == prop.center else ctx.env.state(b, prop.center, t))
-    found = target_miniprobes(problem)
+    try:
+        found = target_miniprobes(problem)
+    except ValueError as err:  # e.g. an approach that is not a hyperbola about the body (no B-plane)
+        raise Failure(f"miniprobe release toward {body}: {err}", v.et, e.name) from None
     if not found.result.converged:
         raise Failure(f"miniprobe targeting did not converge: {found.result.reason}", v.et, e.name)
     phi, v_t, ra, dec = found.controls
@@ -119,7 +124,8 @@ def _minis(ctx: RunContext, e: ProbeReleaseEvent, name: str, mass: float, body: 
         if probe_navigation.navigates(ctx) else None
     for k, dv in enumerate(found.dv):
         label = f"{name}_{k + 1}"
-        stop = _fly(ctx, label, mass, v.x + np.concatenate([np.zeros(3), dv]), spec, problem.t_max, body, cov)
+        stop = _fly(ctx, label, mass, v.x + np.concatenate([np.zeros(3), dv]), spec, problem.t_max, body, cov,
+                    e.separation_sigma)
         want = e.sites[found.pairing[k]]
         probes.append({"probe": label, "dv_m_s": float(np.linalg.norm(dv) * 1e3), "b_miss_km": float(found.b_miss[k]),
                        "site_deg": [math.degrees(want[0]), math.degrees(want[1])], "stop": stop})

@@ -363,8 +363,9 @@ def dv_histogram_plot(run: Run, dvs: dict[str, list[float]]) -> Plot:
 def residual_plot(run: Run) -> Plot:
     by_kind: dict[str, dict[str, list[dict[str, Any]]]] = {}
     for site, records in run.residuals.items():
-        for rec in records:
-            by_kind.setdefault(rec.get("kind", "?"), {}).setdefault(site, []).append(rec)
+        for rec in records:  # a released probe's residuals (its `vehicle`) apart from the main vehicle's
+            label = f"{site} ({rec['vehicle']})" if rec.get("vehicle") else site
+            by_kind.setdefault(rec.get("kind", "?"), {}).setdefault(label, []).append(rec)
     fig, axes = _figure(1, len(by_kind), sharex=True)
     for ax, (kind, sites) in zip(axes, sorted(by_kind.items()), strict=True):
         factor, unit = UNITS.get(kind, (1.0, "contract units"))

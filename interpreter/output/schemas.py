@@ -105,6 +105,7 @@ RESIDUAL: dict[str, Any] = {
     "properties": {
         "et": {"type": "number"},
         "utc": {"type": "string"},
+        "vehicle": {"type": "string", "description": "the released probe measured (absent: the main one)"},
         "kind": {"type": "string"},
         "site": {"type": "string"},
         "residual": {"type": "number"},

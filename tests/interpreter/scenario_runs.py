@@ -9,6 +9,31 @@ import numpy as np
 from mis.interpreter.execute import run
 from mis.interpreter.session import check_text
 
+# A translunar coast tracked for 8 h from three stations, with small injection errors (0.1 km,
+# 0.1 m/s: the linearised filter of simulate mode stays in the linear regime); {world} and {bias}
+# (a bias on Madrid's range rate) are filled in by the tests.
+TRACKED_COAST = '''mission "tracked coast" {{
+  epoch 2026-02-28T16:27:47.799 UTC
+  propagator nbody {{ bodies [Earth, Moon, Sun] }}
+}}
+station goldstone {{ lat 35.4267 deg; lon -116.89 deg; alt 1.0 km; min_elevation 10 deg }}
+station madrid {{ lat 40.4314 deg; lon -4.2481 deg; alt 0.8 km; min_elevation 10 deg }}
+station canberra {{ lat -35.4014 deg; lon 148.9817 deg; alt 0.7 km; min_elevation 10 deg }}
+{world}
+initial injection at T0 {{
+  state cartesian ICRF Earth {{
+    r [6575.751741, 95.812467, -149.113609] km; v [-0.2579063372, 9.5985733866, -5.2058632211] km/s
+  }}
+  covariance diag(0.1 km, 0.1 km, 0.1 km, 0.1 m/s, 0.1 m/s, 0.1 m/s)
+}}
+measure dsn from T0 + 30 min to T0 + 8 h every 10 min {{
+  range goldstone {{ sigma 10 m }}
+  range_rate madrid {{ sigma 10 mm/s{bias} }}
+  range_rate canberra {{ sigma 10 mm/s }}
+}}
+terminate at T0 + 8 h
+'''
+
 
 def run_text(source: str, mode: str = "nominal", seed: int = 0, ok: bool = True, recorders=()):
     result = run(checked_scenario(source), mode, None, list(recorders), seed=seed)

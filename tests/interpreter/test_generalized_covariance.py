@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from scenario_runs import TRACKED_COAST as COAST
 from scenario_runs import Capture, checked_scenario
 
 from mis.interpreter.execute import run
@@ -17,27 +18,6 @@ from mis.interpreter.statistics import chi2_ppf
 # A translunar coast tracked for 8 h. Injection errors of 0.1 km and 0.1 m/s keep the linearised
 # filter of simulate mode (its default, not extended) in the linear regime the theory describes
 # (with 1 km, 1 m/s the thin directions of P see second-order terms: NEES 10 over 200 samples).
-COAST = '''mission "generalized" {{
-  epoch 2026-02-28T16:27:47.799 UTC
-  propagator nbody {{ bodies [Earth, Moon, Sun] }}
-}}
-station goldstone {{ lat 35.4267 deg; lon -116.89 deg; alt 1.0 km; min_elevation 10 deg }}
-station madrid {{ lat 40.4314 deg; lon -4.2481 deg; alt 0.8 km; min_elevation 10 deg }}
-station canberra {{ lat -35.4014 deg; lon 148.9817 deg; alt 0.7 km; min_elevation 10 deg }}
-{world}
-initial injection at T0 {{
-  state cartesian ICRF Earth {{
-    r [6575.751741, 95.812467, -149.113609] km; v [-0.2579063372, 9.5985733866, -5.2058632211] km/s
-  }}
-  covariance diag(0.1 km, 0.1 km, 0.1 km, 0.1 m/s, 0.1 m/s, 0.1 m/s)
-}}
-measure dsn from T0 + 30 min to T0 + 8 h every 10 min {{
-  range goldstone {{ sigma 10 m }}
-  range_rate madrid {{ sigma 10 mm/s{bias} }}
-  range_rate canberra {{ sigma 10 mm/s }}
-}}
-terminate at T0 + 8 h
-'''
 
 # Tutorial 6 with every partition, assumed dynamic noise, a midcourse with execution errors, a
 # prediction and an eigen event: each step of the generalized covariance is exercised.

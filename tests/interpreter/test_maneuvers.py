@@ -119,6 +119,21 @@ terminate at T0 + 3 d
     assert result.failure["event"] == "aim" and "did not converge" in result.failure["message"]
 
 
+def test_miniprobes_released_on_an_ellipse_about_their_body_are_a_reported_failure():
+    """Miniprobe targeting works in the B-plane of the approach hyperbola: none on a bound orbit."""
+    result, _ = run_text('''mission "m" { epoch 2026-01-01T00:00:00 UTC; propagator conic { center Earth } }
+spacecraft bus { mass 500 kg; probe minis { mass 20 kg; kind mini } }
+initial i at T0 { state keplerian ICRF Earth { a 20000 km; e 0.5; i 30 deg; nu 120 deg } }
+probe_release drop at T0 + 1 h {
+  probe minis; body Earth; entry_radius 6500 km; spin_rate 60 deg/s; boom 2 m
+  sites [[3, -20] deg, [12, -18] deg, [8, -10] deg]
+}
+terminate at T0 + 5 h
+''')
+    assert result.status == "failed"
+    assert result.failure["event"] == "drop" and "not a hyperbola" in result.failure["message"]
+
+
 @pytest.fixture(scope="module")
 def mars():
     return run_file(ROOT / "scenarios" / "mars" / "probes.mis")

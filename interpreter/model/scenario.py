@@ -252,6 +252,9 @@ class World(MisModel):
     def _offsets_are_actual(self) -> World:
         if self.ephemeris_offset and self.name != "actual":
             raise ValueError("ephemeris_offset belongs to `world actual` (the assumed ephemeris is DE421)")
+        if self.noise_scale != 1.0 and self.name != "actual":
+            raise ValueError("noise_scale belongs to `world actual` (the assumed noise is each measurement's "
+                             "sigma)")
         return self
 
 

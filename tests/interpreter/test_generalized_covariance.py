@@ -13,6 +13,7 @@ from scenario_runs import Capture, checked_scenario
 
 from mis.interpreter.execute import run
 from mis.interpreter.runner import unsupported
+from mis.interpreter.session import check_text
 from mis.interpreter.statistics import chi2_ppf
 
 # A translunar coast tracked for 8 h. Injection errors of 0.1 km and 0.1 m/s keep the linearised
@@ -158,3 +159,13 @@ def test_a_world_actual_generalized_covariance_cannot_use_is_refused_with_a_mess
     assert [d.message for d in found] == [
         "covariance mode with `world actual`: midcourse 'mc1' has an aimpoint, which the generalized "
         "covariance does not cover (STEAP GENGID: every GUIDM option but the biased aimpoint)"]
+
+
+def test_noise_scale_outside_the_actual_world_is_a_positioned_error():
+    """The assumed noise is each measurement's own sigma: a noise_scale there would do nothing."""
+    source = COAST.format(world="world assumed { noise_scale 2 }", bias="")
+    errors = [d for d in check_text(source).diagnostics if d.severity == "error"]
+    assert [(e.message, e.span.line) for e in errors] == [
+        ("noise_scale belongs to `world actual` (the assumed noise is each measurement's sigma)", 8)]
+    assert [d.severity for d in check_text(COAST.format(world="world actual { noise_scale 2 }", bias="")).diagnostics
+            if d.severity == "error"] == []

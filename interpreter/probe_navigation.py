@@ -25,6 +25,7 @@ index], spawn_key=the name's bytes)), so the bus's stream is that of a run witho
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import numpy as np
@@ -32,6 +33,7 @@ import numpy as np
 from mis.interpreter.context import Failure, RunContext, bplane_record, bplane_sigmas
 from mis.interpreter.navigation import CovarianceLayer, NavigationError, probe_schedules
 from mis.interpreter.simulation import SampleLayer
+from mis.stdlib import entry, frames
 from mis.stdlib.propagators.base import Arc
 
 
@@ -104,9 +106,38 @@ def navigate(ctx: RunContext, vehicle: str, arc: Arc, body: str, p_k: np.ndarray
         out["bplane"] = {**bplane_sigmas(ctx, body, arc.t1, arc.x1, "ecliptic", pk),
                          "control": bplane_sigmas(ctx, body, arc.t1, arc.x1, "ecliptic",
                                                   np.asarray(layer.p_control)[:6, :6])}
+    entry = entry_record(ctx, arc, pk, np.asarray(layer.p_control)[:6, :6])
+    if entry is not None:
+        out["entry"] = entry
     if sample is None:
         return {"covariance": out}
     return {"covariance": out, "simulation": simulation_report(sample, x, ddv, ctx.sample.parameters)}
+
+
+def entry_record(ctx: RunContext, arc: Arc, p_k: np.ndarray, p_c: np.ndarray) -> dict[str, Any] | None:
+    """The 1-sigma entry conditions of the knowledge and control at a stop on an entry sphere (or
+    impact) about a body (stdlib/entry.py), the site in the body's equatorial frame of date as the
+    stop's `entry` (dec, ra) and the miniprobe sites; None for any other stop."""
+    hit = arc.stopped_by
+    if hit is None or hit.spec.kind != "impact":
+        return None
+    body = hit.spec.body
+    rel = ctx.shift(arc.x1, arc.t1, ctx.propagator.center, body)
+    m, mdot = frames.body_equatorial_and_rate(body, arc.t1) if body in frames.IAU_ROTATION \
+        else (np.eye(3), np.zeros((3, 3)))
+    mu = ctx.env.gm(body)
+    try:
+        return {"knowledge": _entry_sigmas(entry.entry_sigmas(rel, p_k, mu, m, mdot)),
+                "control": _entry_sigmas(entry.entry_sigmas(rel, p_c, mu, m, mdot))}
+    except ValueError:  # grazing, vertical or at the pole: the linear mapping is singular
+        return None
+
+
+def _entry_sigmas(s: entry.EntrySigmas) -> dict[str, float]:
+    return {"sigma_flight_path_deg": math.degrees(s.sigma_gamma), "sigma_v_m_s": s.sigma_speed * 1e3,
+            "sigma_t_s": s.sigma_time, "sigma_dec_deg": math.degrees(s.sigma_lat),
+            "sigma_ra_deg": math.degrees(s.sigma_lon), "rho_dec_ra": s.rho_lat_lon,
+            "smaa_km": s.smaa_km, "smia_km": s.smia_km, "azimuth_deg": s.azimuth_deg}
 
 
 def probe_generator(seed: int, index: int, vehicle: str) -> np.random.Generator:

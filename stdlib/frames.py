@@ -221,6 +221,13 @@ def body_equatorial(body: str, et: float) -> np.ndarray:
     return r1(0.5 * math.pi - dec) @ r3(0.5 * math.pi + ra)
 
 
+def body_equatorial_and_rate(body: str, et: float) -> tuple[np.ndarray, np.ndarray]:
+    """``body_equatorial`` and its time derivative (1/s): the frame of date turns only with the
+    pole's drift (alpha0, delta0 rates), not with the body's spin."""
+    (ra, dec, _), (ra_dot, dec_dot, _) = rotation_angles(body, et)
+    return _chain([(0, 0.5 * math.pi - dec, -dec_dot), (2, 0.5 * math.pi + ra, ra_dot)])
+
+
 def body_fixed_and_rate(body: str, et: float) -> tuple[np.ndarray, np.ndarray]:
     """ICRF -> body-fixed R = R3(W) R1(90 deg - delta0) R3(90 deg + alpha0), and dR/dt (1/s)."""
     (ra, dec, w), (ra_dot, dec_dot, w_dot) = rotation_angles(body, et)

@@ -258,3 +258,12 @@ def test_azimuth_needs_the_station_velocity() -> None:
 def test_unknown_body_has_no_rotation_model() -> None:
     with pytest.raises(ValueError, match="no IAU rotation model for 'Vulcan'"):
         frames.pole("Vulcan", 0.0)
+
+
+@pytest.mark.parametrize(("body", "h"), [("Mars", 3600.0), ("Moon", 60.0)])  # the Moon's periodic terms
+def test_body_equatorial_rate_matches_finite_differences(body, h):
+    et = 8.5e8
+    rmat, rdot = frames.body_equatorial_and_rate(body, et)
+    np.testing.assert_allclose(rmat, frames.body_equatorial(body, et), atol=1e-15)
+    fd = (frames.body_equatorial(body, et + h) - frames.body_equatorial(body, et - h)) / (2 * h)
+    np.testing.assert_allclose(rdot, fd, rtol=0, atol=1e-6 * np.abs(fd).max() + 1e-20)

@@ -61,7 +61,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
-from typing import Protocol
+from typing import Any, Protocol
 
 import numpy as np
 
@@ -124,6 +124,15 @@ class FlybyContext:
         by_kind = {"t_si": self.tol_time, "t_ca": self.tol_time, "t_cs": self.tol_time, "c3": self.tol_c3,
                    "v_inf": self.tol_speed, "v_pr": self.tol_speed, "inclination": 1e-7}
         return np.array([by_kind.get(n, self.tol_length) for n in names])
+
+    @property
+    def solve_options(self) -> dict[str, Any]:
+        """The targeter's options every law passes (targeting.solve, target_flyby)."""
+        return {"perturbation": self.perturbation, "dv_max": self.dv_max, "max_iterations": self.max_iterations}
+
+    def target(self, problem: FlybyProblem) -> TargetResult:
+        """target_flyby of `problem` to this context's tolerances and options."""
+        return target_flyby(problem, tol=self.tolerance(problem.residual_names), **self.solve_options)
 
     def midcourse_fuel(self, dv: float) -> float:
         if self.mass is None:
@@ -211,8 +220,7 @@ def _project(residual: Callable, first: TargetResult, tol, context: FlybyContext
 
 def _minimum_norm(residual: Callable, u0, tol, context: FlybyContext) -> TargetResult:
     """Target psi(u) = 0 (targeting.solve's minimum-norm Newton steps), then project (MFG)."""
-    first = solve(residual, u0, np.zeros(len(tol)), tol=tol, perturbation=context.perturbation,
-                  dv_max=context.dv_max, max_iterations=context.max_iterations)
+    first = solve(residual, u0, np.zeros(len(tol)), tol=tol, **context.solve_options)
     return _project(residual, first, tol, context)
 
 
@@ -229,8 +237,7 @@ class MinimumMidcourseFuel:
     def correct(self, propagator, t: float, x, context: FlybyContext) -> Correction:
         problem = context.problem(propagator, t, x, _check_aim(self.aim))
         tol = context.tolerance(problem.residual_names)
-        first = target_flyby(problem, tol=tol, perturbation=context.perturbation, dv_max=context.dv_max,
-                             max_iterations=context.max_iterations)
+        first = context.target(problem)
         if not first.converged:
             return _correction(problem, first)
         res = _project(problem.residual, first, tol, context)
@@ -248,9 +255,7 @@ class FixedTimeOfArrival:
 
     def correct(self, propagator, t: float, x, context: FlybyContext) -> Correction:
         problem = context.problem(propagator, t, x, {**_check_aim(self.aim), "t_ca": float(self.t_ca)})
-        res = target_flyby(problem, tol=context.tolerance(problem.residual_names),
-                           perturbation=context.perturbation, dv_max=context.dv_max,
-                           max_iterations=context.max_iterations)
+        res = context.target(problem)
         return _correction(problem, res)
 
 
@@ -267,8 +272,7 @@ class FixedArrivalPosition:
                                   t_final=float(self.t_arrival))
         target = np.asarray(self.r_target, dtype=float)
         res = solve(lambda u: problem.evaluate(u).x_rel[:3], np.zeros(3), target, tol=context.tol_length,
-                    perturbation=context.perturbation, dv_max=context.dv_max,
-                    max_iterations=context.max_iterations)
+                    **context.solve_options)
         return Correction(res.u, res.converged, {"x": res.achieved[0], "y": res.achieved[1],
                                                  "z": res.achieved[2]}, t, res.reason,
                           {"iterations": res.iterations})
@@ -284,9 +288,7 @@ class FixedTargetEnergy:
 
     def correct(self, propagator, t: float, x, context: FlybyContext) -> Correction:
         problem = context.problem(propagator, t, x, {**_check_aim(self.aim), "c3": float(self.c3)})
-        res = target_flyby(problem, tol=context.tolerance(problem.residual_names),
-                           perturbation=context.perturbation, dv_max=context.dv_max,
-                           max_iterations=context.max_iterations)
+        res = context.target(problem)
         return _correction(problem, res)
 
 
@@ -324,8 +326,7 @@ class VariableTargetEnergy:
             return np.append(_aim_miss(problem, ev), v_pr - math.sqrt(mu / self.r_pd))
 
         tol = context.tolerance(["b_dot_t", "b_dot_r", "v_pr"])
-        res = solve(residual, np.zeros(3), np.zeros(3), tol=tol, perturbation=context.perturbation,
-                    dv_max=context.dv_max, max_iterations=context.max_iterations)
+        res = solve(residual, np.zeros(3), np.zeros(3), tol=tol, **context.solve_options)
         dv_r = retro_dv_after(context, self.retro, float(np.linalg.norm(res.u)))
         return _correction(problem, res, {"retro_dv": dv_r, "psi5": float(res.residual[-1])})
 
@@ -499,8 +500,7 @@ class _MovingAim:
         if self.t_ca is None:
             res = _minimum_norm(residual, np.zeros(3), tol, context)
         else:
-            res = solve(residual, np.zeros(3), np.zeros(3), tol=tol, perturbation=context.perturbation,
-                        dv_max=context.dv_max, max_iterations=context.max_iterations)
+            res = solve(residual, np.zeros(3), np.zeros(3), tol=tol, **context.solve_options)
         dv_r = retro_dv_after(context, self.retro, float(np.linalg.norm(res.u)))
         return _correction(problem, res, {"retro_dv": dv_r, "overburn": bool(chosen and chosen[-1][1])})
 

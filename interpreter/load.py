@@ -14,7 +14,7 @@ from pydantic import TypeAdapter, ValidationError
 
 from mis.interpreter.diagnostics import Diagnostic, Span, has_errors, unknown_name
 from mis.interpreter.lower import Lowering
-from mis.interpreter.model.base import MisModel, Ref, attach_spans
+from mis.interpreter.model.base import MisModel, Ref, attach_spans, ref_kind
 from mis.interpreter.model.scenario import Scenario
 from mis.interpreter.syntax import Document, parse
 from mis.interpreter.units import parse_unit
@@ -282,22 +282,11 @@ def _first_at(node: MisModel) -> str:
     return f"the first is on line {span.line}" if span else ""
 
 
-def _refs_of(annotation: Any) -> str | None:
-    for m in getattr(annotation, "__metadata__", ()):
-        if isinstance(m, Ref):
-            return m.kind
-    for a in get_args(annotation):
-        k = _refs_of(a)
-        if k:
-            return k
-    return None
-
-
 def _walk_refs(node: Any, spaces: dict[str, list[str]], diags: list[Diagnostic]) -> None:
     if isinstance(node, MisModel):
         for name, info in type(node).model_fields.items():
             value = getattr(node, name)
-            kind = _refs_of(info.annotation) or next(
+            kind = ref_kind(info.annotation) or next(
                 (m.kind for m in info.metadata if isinstance(m, Ref)), None)
             if kind is not None and value is not None:
                 values = value if isinstance(value, (list, tuple)) else [value]

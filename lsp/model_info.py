@@ -10,13 +10,12 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from functools import cache, lru_cache
-from typing import Any, get_args
 
 from pydantic.fields import FieldInfo
 
 from mis.interpreter import plugins
 from mis.interpreter.lower import _field_by_key, _field_type, _literal_choices, _Type
-from mis.interpreter.model.base import MisModel, Ref
+from mis.interpreter.model.base import MisModel, Ref, ref_kind
 from mis.interpreter.model.scenario import DECLARATIONS, EVENT_CLASSES, Condition, Schedule
 from mis.interpreter.model.types import Covariance, Epoch, Profile, TimeSpec
 from mis.stdlib import catalog
@@ -183,24 +182,13 @@ def positional_field(cls: type[MisModel], index: int) -> str | None:
     return cls.positional[index] if 0 <= index < len(cls.positional) else None
 
 
-def _ref_in(annotation: Any) -> str | None:
-    for m in getattr(annotation, "__metadata__", ()):
-        if isinstance(m, Ref):
-            return m.kind
-    for a in get_args(annotation):
-        found = _ref_in(a)
-        if found:
-            return found
-    return None
-
-
 def ref_of(cls: type[MisModel], field: str) -> str | None:
     """The reference kind of a field holding names (`station`, `event`, `body`, ...)."""
     info = cls.model_fields[field]
     for m in info.metadata:
         if isinstance(m, Ref):
             return m.kind
-    return _ref_in(info.annotation)
+    return ref_kind(info.annotation)
 
 
 @cache
@@ -228,7 +216,7 @@ def _expected(t: _Type, ref: str | None) -> Expected:
     item = t.sequence_item()
     if item is not None:
         it = _Type.of(item)
-        return Expected("list", dim=t.dim, item=_expected(it, ref or _ref_in(item)))
+        return Expected("list", dim=t.dim, item=_expected(it, ref or ref_kind(item)))
     models = tuple(t.models())
     if models:
         return Expected("model", models=models)

@@ -14,7 +14,7 @@ The JSON form of a scenario is the model's dump: the same field names, values in
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any, ClassVar
+from typing import Any, ClassVar, get_args
 
 from pydantic import BaseModel, ConfigDict, PrivateAttr
 
@@ -33,6 +33,18 @@ class Ref:
     """A name that refers to a declaration or event of the given kind."""
 
     kind: str  # 'station', 'sensor', 'star', 'spacecraft', 'event', 'body', 'engine', 'motor', 'world', 'probe'
+
+
+def ref_kind(annotation: Any) -> str | None:
+    """The kind of the first Ref in a field's annotation (through Annotated, unions and lists), or None."""
+    for m in getattr(annotation, "__metadata__", ()):
+        if isinstance(m, Ref):
+            return m.kind
+    for a in get_args(annotation):
+        found = ref_kind(a)
+        if found:
+            return found
+    return None
 
 
 @dataclass(frozen=True, slots=True)

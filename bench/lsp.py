@@ -101,6 +101,13 @@ class Client:
     def notify(self, method: str, params: dict | None) -> None:
         self._send({"jsonrpc": "2.0", "method": method, "params": params})
 
+    def change(self, uri: str, version: int, pos: dict, end_character: int, text: str) -> None:
+        """didChange: `text` replaces line pos["line"] from pos["character"] to `end_character`."""
+        end = {"line": pos["line"], "character": end_character}
+        self.notify("textDocument/didChange", {"textDocument": {"uri": uri, "version": version},
+                                               "contentChanges": [{"range": {"start": pos, "end": end},
+                                                                   "text": text}]})
+
     def event(self, version: int) -> asyncio.Event:
         return self.diagnostic_events.setdefault(version, asyncio.Event())
 
@@ -161,21 +168,7 @@ async def bench(lines: int, repeats: int, server: list[str]) -> dict[str, float]
         version += 1
         digit = str(r % 10)
         start = time.perf_counter()
-        client.notify(
-            "textDocument/didChange",
-            {
-                "textDocument": {"uri": uri, "version": version},
-                "contentChanges": [
-                    {
-                        "range": {
-                            "start": pos,
-                            "end": {"line": pos["line"], "character": pos["character"] + 1},
-                        },
-                        "text": digit,
-                    }
-                ],
-            },
-        )
+        client.change(uri, version, pos, pos["character"] + 1, digit)
         await client.event(version).wait()
         change_ms.append((client.diagnostics[version] - start) * 1000)
 
@@ -187,18 +180,7 @@ async def bench(lines: int, repeats: int, server: list[str]) -> dict[str, float]
             await asyncio.sleep(0.3)
             version += 1
             start = time.perf_counter()
-            client.notify(
-                "textDocument/didChange",
-                {
-                    "textDocument": {"uri": uri, "version": version},
-                    "contentChanges": [
-                        {
-                            "range": {"start": pos, "end": {"line": pos["line"], "character": end_char}},
-                            "text": text_in,
-                        }
-                    ],
-                },
-            )
+            client.change(uri, version, pos, end_char, text_in)
             await client.event(version).wait()
             if text_in:
                 broken_ms.append((client.diagnostics[version] - start) * 1000)
@@ -222,21 +204,7 @@ async def bench(lines: int, repeats: int, server: list[str]) -> dict[str, float]
         await asyncio.sleep(0.3)
         for j in range(5):
             version += 1
-            client.notify(
-                "textDocument/didChange",
-                {
-                    "textDocument": {"uri": uri, "version": version},
-                    "contentChanges": [
-                        {
-                            "range": {
-                                "start": pos,
-                                "end": {"line": pos["line"], "character": pos["character"] + 1},
-                            },
-                            "text": str(j),
-                        }
-                    ],
-                },
-            )
+            client.change(uri, version, pos, pos["character"] + 1, str(j))
             last = time.perf_counter()
             if j < 4:
                 await asyncio.sleep(0.03)

@@ -79,3 +79,16 @@ class Capture:
 
     def finish(self, result):
         self.result = result
+
+
+def covariance_run(scenario):
+    """A covariance-mode run of a scenario model that must end "ok": (result, covariance records)."""
+    rec = Capture()
+    result = run(scenario, "covariance", None, [rec])
+    assert result.status == "ok", result.failure
+    return result, rec.records
+
+
+def final_covariance(scenario) -> dict:
+    """The last covariance record of a covariance-mode run."""
+    return covariance_run(scenario)[1][-1]

@@ -13,7 +13,7 @@ import json
 import numpy as np
 import pytest
 import scipy.linalg
-from scenario_runs import Capture
+from scenario_runs import final_covariance
 
 from mis.interpreter.execute import run
 from mis.interpreter.mc_run import montecarlo
@@ -59,13 +59,6 @@ def scenario(world="", body="", station=""):
     checked = check_text(COAST.format(world=world, body=body, station=station))
     assert [d.message for d in checked.diagnostics if d.severity == "error"] == []
     return checked.loaded.scenario
-
-
-def final_covariance(s) -> dict:
-    rec = Capture()
-    result = run(s, "covariance", None, [rec])
-    assert result.status == "ok", result.failure
-    return rec.records[-1]
 
 
 def error(e: dict) -> list[float]:

@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 import scipy.linalg
 from scenario_runs import TRACKED_COAST as COAST
-from scenario_runs import Capture, checked_scenario
+from scenario_runs import checked_scenario, final_covariance
 
 from mis.interpreter.execute import run
 from mis.interpreter.mc_run import montecarlo
@@ -35,13 +35,6 @@ SAMPLES, OFF_SAMPLES = 200, 40
 
 def scenario(*worlds: str):
     return checked_scenario(COAST.format(world="\n".join(worlds), bias=""))
-
-
-def final_covariance(s) -> dict:
-    rec = Capture()
-    result = run(s, "covariance", None, [rec])
-    assert result.status == "ok", result.failure
-    return rec.records[-1]
 
 
 def error(e: dict) -> list[float]:

@@ -13,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from scenario_runs import Capture, checked_scenario
+from scenario_runs import checked_scenario, covariance_run
 
 from mis.interpreter.execute import environment, make_propagator_for, run
 from mis.interpreter.graph import build
@@ -71,11 +71,8 @@ measure optical from T0 + 10 h to T0 + 20 h every 20 min {
 }'''
 
 
-def covariance_run(text: str):
-    rec = Capture()
-    result = run(checked_scenario(text), "covariance", None, [rec])
-    assert result.status == "ok", result.failure
-    return result, rec.records
+def covariance_text_run(text: str):
+    return covariance_run(checked_scenario(text))
 
 
 def _independent_offset(eph: Ephemeris, body: str, et: float, delta: np.ndarray) -> np.ndarray:
@@ -187,10 +184,10 @@ def covariance_runs():
     consider = "body Moon { ephemeris_sigma consider { a 1 km; i 1 arcsec; mean_anomaly 1 arcsec } }"
     solve = "body Moon { ephemeris_sigma solve_for { a 10 km; i 10 arcsec; mean_anomaly 10 arcsec } }"
     return {
-        "none": covariance_run(TRANSLUNAR.format(body="", extra="")),
-        "consider": covariance_run(TRANSLUNAR.format(body=consider, extra="")),
-        "ground": covariance_run(TRANSLUNAR.format(body=solve, extra="")),
-        "optical": covariance_run(TRANSLUNAR.format(body=solve, extra=OPTICAL)),
+        "none": covariance_text_run(TRANSLUNAR.format(body="", extra="")),
+        "consider": covariance_text_run(TRANSLUNAR.format(body=consider, extra="")),
+        "ground": covariance_text_run(TRANSLUNAR.format(body=solve, extra="")),
+        "optical": covariance_text_run(TRANSLUNAR.format(body=solve, extra=OPTICAL)),
     }
 
 

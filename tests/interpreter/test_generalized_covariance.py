@@ -9,7 +9,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 from scenario_runs import TRACKED_COAST as COAST
-from scenario_runs import Capture, checked_scenario
+from scenario_runs import checked_scenario, covariance_run
 
 from mis.interpreter.execute import run
 from mis.interpreter.runner import unsupported
@@ -57,13 +57,6 @@ predict p at T0 + 25 h {{ to soi_entry(Moon) }}
 eigen e1 at T0 + 26 h
 terminate stop at T0 + 30 h
 '''
-
-
-def covariance_run(s):
-    rec = Capture()
-    result = run(s, "covariance", None, [rec])
-    assert result.status == "ok", result.failure
-    return result, rec.records
 
 
 @pytest.mark.parametrize("estimator", ["kalman", "kalman { square_root false }", "wls_consider"])

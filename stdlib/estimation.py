@@ -158,6 +158,8 @@ def check_covariance(p: np.ndarray, names: Sequence[str] | None = None, what: st
     p = np.asarray(p, dtype=float)
     if p.ndim != 2 or p.shape[0] != p.shape[1]:
         raise CovarianceError(f"{what} must be square, got shape {p.shape}")
+    if p.shape == (1, 1) and math.isfinite(p[0, 0]) and (p[0, 0] > 0.0 or (p[0, 0] == 0.0 and not positive)):
+        return p  # a scalar variance (a measurement's noise, the common case)
     fast = _positive_definite(p, tol)
     if fast is not None:  # the common case (every variance > 0, Cholesky of the correlation succeeds)
         return fast
@@ -220,11 +222,9 @@ class SqrtCovariance:
     def from_matrix(cls, p: np.ndarray, names: Sequence[str] | None = None) -> SqrtCovariance:
         """Cholesky factor of `p` over its non-zero variances (zero rows stay zero); a singular but
         positive semi-definite `p` falls back to its eigen-decomposition."""
-        if np.shape(p) == (1, 1):  # one scalar measurement's noise, the common case
-            value = float(p[0][0])
-            if math.isfinite(value) and value >= 0.0:
-                return cls(np.array([[math.sqrt(value)]]))
         p = check_covariance(p, names)
+        if p.shape == (1, 1):  # one scalar measurement's noise, the common case
+            return cls(np.sqrt(p))
         live = np.diag(p) > 0.0
         s = np.zeros_like(p)
         sub = p[np.ix_(live, live)]
@@ -325,10 +325,6 @@ def _solve_innovation(j: np.ndarray, pht: np.ndarray) -> np.ndarray:
 
 def _noise(r: np.ndarray) -> np.ndarray:
     """R, checked: a measurement sigma < 0 (or a non-covariance R) is reported, sigma = 0 is allowed."""
-    if np.ndim(r) == 0 or np.size(r) == 1:  # one scalar measurement, the common case
-        value = float(np.asarray(r, dtype=float).reshape(()))
-        if math.isfinite(value) and value >= 0.0:
-            return np.array([[value]])
     return check_covariance(np.atleast_2d(np.asarray(r, dtype=float)), what="the measurement noise R")
 
 

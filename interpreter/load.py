@@ -182,8 +182,10 @@ def _from_pydantic(err: dict[str, Any], path: tuple, where: _Where) -> Diagnosti
     for i in range(len(path) + 1):
         if path[:i] in where.failed:
             return None  # the lowering has already said what is wrong here
-    span = _locate(path, where.spans)
     kind = err["type"]
+    if kind == "value_error" and any(f[:len(path)] == path for f in where.failed):
+        return None  # a validator of a block some of whose fields the lowering has refused (and dropped)
+    span = _locate(path, where.spans)
     field_name = next((str(x) for x in reversed(path) if isinstance(x, str)), "")
     if kind == "missing":
         msg = f"missing '{field_name}'" + (f" in {_describe_path(path[:-1])}" if len(path) > 1 else "")

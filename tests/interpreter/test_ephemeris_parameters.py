@@ -18,6 +18,7 @@ from scenario_runs import checked_scenario, covariance_run
 from mis.interpreter.execute import environment, make_propagator_for, run
 from mis.interpreter.graph import build
 from mis.interpreter.navigation import CovarianceLayer, difference_step, plan
+from mis.interpreter.session import check_text
 from mis.stdlib import ephemeris_elements as ee
 from mis.stdlib.bodies import BODIES
 from mis.stdlib.conics import (
@@ -285,3 +286,17 @@ def test_bad_ephemeris_parameters_are_positioned_diagnostics(tmp_path):
     assert "bad.mis:6:42: error: 'a' must be > 0" in text
     assert "bad.mis:6:50: error: 'e' must be > 0" in text
     assert "bad.mis:7:33: error: Sun orbits no primary" in text
+
+
+def test_a_block_whose_fields_were_refused_gets_no_second_error_for_being_empty():
+    """Wrong units drop the fields; the block's own check ("give at least one element") would only
+    repeat that, so it is said only of a block written empty."""
+    def errors(body: str) -> list[str]:
+        source = BAD.split("body Moon")[0] + body + "\ninitial injection at T0 {" + BAD.split("initial injection at T0 {")[1]
+        return [d.message for d in check_text(source).diagnostics if d.severity == "error"]
+
+    wrong_units = errors("body Moon { ephemeris_sigma consider { a 1 deg; i 2 km } }")
+    assert wrong_units == ["expected a length (e.g. km), but 'deg' is an angle",
+                           "expected an angle (e.g. deg), but 'km' is a length"]
+    assert errors("body Moon { ephemeris_sigma consider { } }") == [
+        "give at least one element: a, e, i, raan, argp, mean_anomaly"]

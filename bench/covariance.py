@@ -20,8 +20,8 @@ import numpy as np
 from jplephem.spk import SPK
 from scipy.integrate import solve_ivp
 
-from mis.interpreter.execute import run
-from mis.interpreter.session import check_text
+from mis.interpreter.run.execute import run
+from mis.interpreter.frontend.session import check_text
 from mis.stdlib.frames import earth_fixed_and_rate, geodetic_to_ecef
 
 STATIONS = {  # name: (lat, lon, alt) deg, deg, km

@@ -21,9 +21,9 @@ import tempfile
 import time
 from pathlib import Path
 
-from mis.interpreter.mc_run import sample
-from mis.interpreter.montecarlo import Job
-from mis.interpreter.session import check_file
+from mis.interpreter.montecarlo.sample import sample
+from mis.interpreter.montecarlo.executor import Job
+from mis.interpreter.frontend.session import check_file
 
 ROOT = Path(__file__).resolve().parents[1]
 SCENARIO = ROOT / "scenarios" / "raeb" / "raeb_montecarlo.mis"

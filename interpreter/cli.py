@@ -19,7 +19,7 @@ from typing import Annotated
 import typer
 
 from mis import __version__
-from mis.interpreter.diagnostics import Diagnostic, Source, render_all, to_github_lines, to_json_lines
+from mis.grammar.diagnostics import Diagnostic, Source, render_all, to_github_lines, to_json_lines
 
 app = typer.Typer(add_completion=False, no_args_is_help=True, pretty_exceptions_enable=False,
                   help="mis: mission scenarios for lunar and interplanetary mission analysis.")
@@ -109,7 +109,7 @@ def run(
                                                           "from OUT/samples.duckdb.")] = False,
 ) -> None:
     """Run a scenario; write OUT/run.mcap and OUT/summary.json."""
-    from mis.interpreter.session import check_file
+    from mis.interpreter.frontend.session import check_file
 
     if plots:
         from mis.interpreter.output.plots import INSTALL_HINT, available
@@ -136,7 +136,7 @@ def run(
     scenario = checked.loaded.scenario
     run_mode = mode.value if mode is not None else scenario.mission.mode
 
-    from mis.interpreter.runner import unsupported
+    from mis.interpreter.run.runner import unsupported
 
     refused = unsupported(scenario, run_mode)
     if refused:
@@ -144,8 +144,8 @@ def run(
         raise typer.Exit(EXIT_INPUT)
     out_dir = out or Path("out") / file.name.removesuffix(".json").removesuffix(".mis")
 
-    from mis.interpreter.execute import run as execute
-    from mis.interpreter.progress import ProgressRecorder
+    from mis.interpreter.run.execute import run as execute
+    from mis.interpreter.run.progress import ProgressRecorder
 
     mc_block = scenario.montecarlo
     seed = seed if seed is not None else (mc_block.seed if mc_block else 0)
@@ -169,8 +169,8 @@ def run(
 
 def _montecarlo(scenario, out_dir: Path, samples: int, seed: int, workers: int | None, scheduler: str | None,
                 resume: bool):
-    from mis.interpreter.execute import run_montecarlo
-    from mis.interpreter.montecarlo import MonteCarloError
+    from mis.interpreter.run.execute import run_montecarlo
+    from mis.interpreter.montecarlo.executor import MonteCarloError
 
     if samples <= 0:
         _err(f"error: --samples must be a positive number, not {samples}")
@@ -222,7 +222,7 @@ def check(
     )] = CheckFormat.human,
 ) -> None:
     """Validate scenarios against the language and the model; exit 1 if any has an error."""
-    from mis.interpreter.session import check_file
+    from mis.interpreter.frontend.session import check_file
 
     found, missing = _scenario_files(paths)
     results: list[tuple[str, list[Diagnostic]]] = [(m, [Diagnostic(f"no such file or folder: {m}", code="io")])
@@ -254,7 +254,7 @@ def check(
 @app.command()
 def schema() -> None:
     """Print the JSON Schema of the scenario model (the JSON form of a scenario)."""
-    from mis.interpreter.model.json_schema import scenario_schema
+    from mis.interpreter.frontend.model.json_schema import scenario_schema
 
     typer.echo(json.dumps(scenario_schema(), indent=2))
 
@@ -268,7 +268,7 @@ def export(
     time_system: Annotated[str, typer.Option("--time-system", help="oem: UTC or TDB.")] = "UTC",
 ) -> None:
     """Write a scenario's model as JSON (valid against `mis schema`), or a run's trajectory as an OEM."""
-    from mis.interpreter.session import check_file
+    from mis.interpreter.frontend.session import check_file
 
     if format == "oem":
         _export_oem(file, time_system.upper())
@@ -353,8 +353,8 @@ def fmt(
     check: Annotated[bool, typer.Option("--check", help="Change nothing; exit 1 if one would.")] = False,
 ) -> None:
     """Format scenarios in place; exit 1 if one does not parse, or with --check if one would change."""
-    from mis.interpreter.format import formatted
-    from mis.interpreter.session import read_source
+    from mis.grammar.format import formatted
+    from mis.interpreter.frontend.session import read_source
 
     if [str(p) for p in paths] == ["-"]:
         text = sys.stdin.read()

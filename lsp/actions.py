@@ -6,10 +6,10 @@ from __future__ import annotations
 import re
 from dataclasses import dataclass
 
-from mis.interpreter import syntax as st
-from mis.interpreter.diagnostics import Diagnostic, Span
-from mis.interpreter.lower import _field_by_key
-from mis.interpreter.units import DIMENSIONS
+from mis.grammar import syntax as st
+from mis.grammar.diagnostics import Diagnostic, Span
+from mis.interpreter.frontend.lower import _field_by_key
+from mis.interpreter.frontend.units import DIMENSIONS
 from mis.lsp.analysis import Analysis
 from mis.lsp.model_info import Expected, choices_of, discriminator, expected, key_of, member
 from mis.lsp.positions import LineIndex

@@ -6,13 +6,13 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-from mis.interpreter.diagnostics import Diagnostic, Source
-from mis.interpreter.graph import EventGraph
-from mis.interpreter.load import Loaded, _dedupe, _validate, _Where, load_text
-from mis.interpreter.lower import Lowering
-from mis.interpreter.model.scenario import Scenario
-from mis.interpreter.session import Checked, check_text, finish
-from mis.interpreter.syntax import Document, parse
+from mis.grammar.diagnostics import Diagnostic, Source
+from mis.interpreter.frontend.graph import EventGraph
+from mis.interpreter.frontend.load import Loaded, _dedupe, _validate, _Where, load_text
+from mis.interpreter.frontend.lower import Lowering
+from mis.interpreter.frontend.model.scenario import Scenario
+from mis.interpreter.frontend.session import Checked, check_text, finish
+from mis.grammar.syntax import Document, parse
 from mis.lsp.incremental import IncrementalParser
 from mis.lsp.index import Index, build
 

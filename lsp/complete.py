@@ -7,12 +7,12 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from mis.interpreter.format import Tok
-from mis.interpreter.lower import _field_by_key
-from mis.interpreter.model.scenario import NoPlugin
-from mis.interpreter.model.types import GEOMETRIC_EVENTS
-from mis.interpreter.syntax import parse
-from mis.interpreter.units import units_for
+from mis.grammar.format import Tok
+from mis.interpreter.frontend.lower import _field_by_key
+from mis.interpreter.frontend.model.scenario import NoPlugin
+from mis.interpreter.frontend.model.types import GEOMETRIC_EVENTS
+from mis.grammar.syntax import parse
+from mis.interpreter.frontend.units import units_for
 from mis.lsp.context import (
     COVARIANCE_KEYS,
     KEYWORDS,
@@ -349,7 +349,7 @@ class _Completer:
     def names(self, kind: str) -> list[Completion]:
         if kind == "body":
             return [Completion(b, "body", f"body (GM {BODIES[b].gm:.12g} km^3/s^2)") for b in BODY_NAMES]
-        if kind == "vehicle":  # a spacecraft, or a probe it releases (interpreter/model/scenario.py)
+        if kind == "vehicle":  # a spacecraft, or a probe it releases (interpreter/frontend/model/scenario.py)
             return [*self.names("spacecraft"), *self.names("probe")]
         return [
             Completion(n, "event" if kind == "event" else "reference", kind) for n in self.index.names(kind)
@@ -358,7 +358,7 @@ class _Completer:
     def units(self, dim: str | None) -> list[Completion]:
         if not dim:
             return []
-        from mis.interpreter.units import parse_unit
+        from mis.interpreter.frontend.units import parse_unit
 
         out = []
         for i, u in enumerate(units_for(dim)):
@@ -374,7 +374,7 @@ class _Completer:
 
 
 def _decl_words() -> list[str]:
-    from mis.interpreter.syntax import keywords
+    from mis.grammar.syntax import keywords
 
     return keywords("DECL_KIND")
 

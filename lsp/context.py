@@ -14,9 +14,9 @@ from dataclasses import dataclass, field
 
 from lark.exceptions import LarkError
 
-from mis.interpreter import syntax
-from mis.interpreter.format import UNIT_RE, Tok, lex
-from mis.interpreter.model.base import MisModel
+from mis.grammar import syntax
+from mis.grammar.format import UNIT_RE, Tok, lex
+from mis.interpreter.frontend.model.base import MisModel
 from mis.lsp.model_info import Expected, KeyInfo, discriminator, item_class, key_info, member
 
 KEYWORDS = ("at", "after", "from", "to", "until", "every", "over")

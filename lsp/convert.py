@@ -5,7 +5,7 @@ from __future__ import annotations
 
 from lsprotocol import types as lsp
 
-from mis.interpreter.diagnostics import Diagnostic, Span
+from mis.grammar.diagnostics import Diagnostic, Span
 from mis.lsp.complete import Completion
 from mis.lsp.outline import TOKEN_MODIFIERS, TOKEN_TYPES, Fold, Outline, SemanticToken
 from mis.lsp.positions import LineIndex

@@ -7,8 +7,8 @@ import inspect
 
 from pydantic_core import PydanticUndefined
 
-from mis.interpreter.model.base import MisModel
-from mis.interpreter.units import mis_unit
+from mis.interpreter.frontend.model.base import MisModel
+from mis.interpreter.frontend.units import mis_unit
 from mis.lsp.model_info import KeyInfo, block_keys, describe_expected
 from mis.stdlib import catalog
 
@@ -21,7 +21,7 @@ def class_doc(cls: type | None) -> str:
 
 
 def item_doc(keyword: str, cls: type[MisModel] | None) -> str:
-    from mis.interpreter.syntax import keywords
+    from mis.grammar.syntax import keywords
 
     kind = (
         "declaration" if keyword in keywords("DECL_KIND") else "schedule" if keyword == "measure" else "event"
@@ -92,7 +92,7 @@ def plugin_doc(kind: str, name: str) -> str:
 
 
 def _param_default(p: catalog.Param) -> str:
-    from mis.interpreter.units import DIMENSIONS
+    from mis.interpreter.frontend.units import DIMENSIONS
 
     if isinstance(p.default, tuple):
         return "`[" + ", ".join(map(str, p.default)) + "]`"

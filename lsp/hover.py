@@ -5,10 +5,10 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from mis.interpreter import syntax as st
-from mis.interpreter.diagnostics import Span
-from mis.interpreter.lower import _Bad, time_spec
-from mis.interpreter.units import UnitError, convert, dimension_name, mis_unit, parse_unit
+from mis.grammar import syntax as st
+from mis.grammar.diagnostics import Span
+from mis.interpreter.frontend.lower import _Bad, time_spec
+from mis.interpreter.frontend.units import UnitError, convert, dimension_name, mis_unit, parse_unit
 from mis.lsp.analysis import Analysis
 from mis.lsp.docs import class_doc, item_doc, key_doc, plugin_doc
 from mis.lsp.index import Fact, Symbol
@@ -189,7 +189,7 @@ def _quantity(q: st.Quantity, exp: Expected | None) -> str:
 
 
 def _named_dims() -> set[str]:
-    from mis.interpreter.units import DIMENSIONS
+    from mis.interpreter.frontend.units import DIMENSIONS
 
     return set(DIMENSIONS)
 

@@ -11,7 +11,7 @@ cache and moved to where they now are. tests/lsp checks that the Document is alw
 
 from __future__ import annotations
 
-from mis.interpreter.syntax import ChunkCache, Document, boundaries, parse_chunks
+from mis.grammar.syntax import ChunkCache, Document, boundaries, parse_chunks
 
 __all__ = ["IncrementalParser", "boundaries"]
 

@@ -16,12 +16,12 @@ from collections.abc import Iterable
 from dataclasses import dataclass, field, replace
 from typing import Any
 
-from mis.interpreter import syntax as st
-from mis.interpreter.diagnostics import Span
-from mis.interpreter.lower import _field_by_key
-from mis.interpreter.model.base import MisModel
-from mis.interpreter.model.scenario import Engine, Motor, Probe
-from mis.interpreter.model.types import GEOMETRIC_EVENTS
+from mis.grammar import syntax as st
+from mis.grammar.diagnostics import Span
+from mis.interpreter.frontend.lower import _field_by_key
+from mis.interpreter.frontend.model.base import MisModel
+from mis.interpreter.frontend.model.scenario import Engine, Motor, Probe
+from mis.interpreter.frontend.model.types import GEOMETRIC_EVENTS
 from mis.lsp.model_info import (
     Expected,
     KeyInfo,
@@ -436,7 +436,7 @@ class _Walker:
 
 
 def plugins_model(ki: KeyInfo) -> type[MisModel]:
-    from mis.interpreter import plugins
+    from mis.interpreter.frontend import plugins
 
     assert ki.plugin is not None
     return plugins.params_model(*ki.plugin)

@@ -3,7 +3,7 @@ which keys it accepts, what each key's value is (a quantity of a dimension, a re
 a station, one of some choices, a time, a plugin...), and the docs of all of them.
 
 Everything here is read from the model classes and the plugin catalogue, the same sources
-the lowering (interpreter/lower.py) reads, so completion and hover follow the model.
+the lowering (interpreter/frontend/lower.py) reads, so completion and hover follow the model.
 """
 
 from __future__ import annotations
@@ -13,11 +13,11 @@ from functools import cache, lru_cache
 
 from pydantic.fields import FieldInfo
 
-from mis.interpreter import plugins
-from mis.interpreter.lower import _field_by_key, _field_type, _literal_choices, _Type
-from mis.interpreter.model.base import MisModel, Ref, ref_kind
-from mis.interpreter.model.scenario import DECLARATIONS, EVENT_CLASSES, Condition, Schedule
-from mis.interpreter.model.types import Covariance, Epoch, Profile, TimeSpec
+from mis.interpreter.frontend import plugins
+from mis.interpreter.frontend.lower import _field_by_key, _field_type, _literal_choices, _Type
+from mis.interpreter.frontend.model.base import MisModel, Ref, ref_kind
+from mis.interpreter.frontend.model.scenario import DECLARATIONS, EVENT_CLASSES, Condition, Schedule
+from mis.interpreter.frontend.model.types import Covariance, Epoch, Profile, TimeSpec
 from mis.stdlib import catalog
 
 # keys a block accepts in the model but the text sets elsewhere (the header, the lowering)
@@ -238,7 +238,7 @@ def _expected(t: _Type, ref: str | None) -> Expected:
 
 def describe_expected(exp: Expected) -> str:
     """A short phrase for hover and completion details: 'a velocity (km/s)', 'a station'."""
-    from mis.interpreter.units import mis_unit
+    from mis.interpreter.frontend.units import mis_unit
 
     if exp.kind == "quantity" and exp.dim:
         return f"{_a(exp.dim)} {exp.dim.replace('_', ' ')} (mis unit {mis_unit(exp.dim)})"

@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import re
 
-from mis.interpreter.diagnostics import Span
-from mis.interpreter.syntax import keywords
+from mis.grammar.diagnostics import Span
+from mis.grammar.syntax import keywords
 from mis.lsp.context import KEYWORDS
 from mis.lsp.index import RENAMABLE, Index, Symbol
 

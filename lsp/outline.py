@@ -5,9 +5,9 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-from mis.interpreter import syntax as st
-from mis.interpreter.diagnostics import Span
-from mis.interpreter.format import lex
+from mis.grammar import syntax as st
+from mis.grammar.diagnostics import Span
+from mis.grammar.format import lex
 from mis.lsp.analysis import Analysis
 from mis.lsp.context import KEYWORDS, TIMESCALES
 from mis.lsp.index import Fact

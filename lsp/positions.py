@@ -12,7 +12,7 @@ from __future__ import annotations
 import bisect
 from dataclasses import dataclass
 
-from mis.interpreter.diagnostics import Span
+from mis.grammar.diagnostics import Span
 
 UTF8, UTF16, UTF32 = "utf-8", "utf-16", "utf-32"
 

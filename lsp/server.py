@@ -30,7 +30,7 @@ from pygls.exceptions import JsonRpcException
 from pygls.lsp.server import LanguageServer
 
 from mis import __version__
-from mis.interpreter.format import format_text
+from mis.grammar.format import format_text
 from mis.lsp import convert
 from mis.lsp.actions import code_actions
 from mis.lsp.analysis import Analysis, analyse

@@ -14,8 +14,8 @@ import json
 import re
 from typing import Any
 
-from mis.interpreter import syntax
-from mis.interpreter.model.types import GEOMETRIC_EVENTS
+from mis.grammar import syntax
+from mis.interpreter.frontend.model.types import GEOMETRIC_EVENTS
 from mis.stdlib.bodies import BODY_NAMES
 
 

@@ -196,7 +196,7 @@ _ORBIT = (Param("orbit_radius", "length", "Radius of the circular orbit to reach
 
 
 def _law(name: str, doc: str, params: tuple[Param, ...] = ()) -> PluginSpec:
-    return PluginSpec("law", name, doc, "mis.interpreter.handlers.guidance:handle_midcourse", params)
+    return PluginSpec("law", name, doc, "mis.interpreter.run.handlers.guidance:handle_midcourse", params)
 
 
 LAWS: tuple[PluginSpec, ...] = (

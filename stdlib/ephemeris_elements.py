@@ -11,7 +11,7 @@ constants). An offset δ of them moves the body at every time t to r'(t) = r(ele
   packed segments) and every model then sees the moved body, and nothing else changes. With a
   `window` (t0, t1), only the records that overlap it are refit (each record's fit depends on
   its own nodes alone, so inside the window the result is the full refit's); outside it the
-  body is where `eph` has it, so a run must stay inside its window (interpreter/execute.py).
+  body is where `eph` has it, so a run must stay inside its window (interpreter/run/execute.py).
 - The Earth–Moon pair moves about its barycentre: the Earth–Moon vector takes the displacement,
   split between the segments (3, 301) and (3, 399) in the mass ratio, so the barycentre (0, 3)
   stays. A body about the Sun moves with its system barycentre (its first segment from the

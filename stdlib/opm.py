@@ -1,7 +1,7 @@
 """Reading a CCSDS Orbit Parameter Message (OPM, CCSDS 502.0-B-3), KVN form, for an initial state.
 
 Pure Python (no numpy): `mis check` and the language server read the OPM a scenario names
-(`state opm "x.opm"`, resolved by interpreter/opm_state.py).
+(`state opm "x.opm"`, resolved by interpreter/frontend/opm_state.py).
 
 `read_opm(text)` returns the state vector and, when given, its covariance:
 `Opm(epoch, time_system, frame, center, r_km, v_km_s, covariance)`. Every problem of the file is

@@ -9,8 +9,8 @@ from pathlib import Path
 
 import pytest
 
-from mis.interpreter import plugins
-from mis.interpreter.plugin_docs import REGENERATE, render
+from mis.interpreter.frontend import plugins
+from mis.interpreter.frontend.plugin_docs import REGENERATE, render
 from mis.stdlib import catalog
 
 DOCS = Path(__file__).resolve().parents[1] / "docs" / "plugins.md"
@@ -21,7 +21,7 @@ def test_docs_plugins_md_is_the_generated_reference():
 
 
 def test_module_main_prints_the_reference():
-    out = subprocess.run([sys.executable, "-m", "mis.interpreter.plugin_docs"], capture_output=True,
+    out = subprocess.run([sys.executable, "-m", "mis.interpreter.frontend.plugin_docs"], capture_output=True,
                          text=True, check=True, timeout=120)
     assert out.stdout == render()
 

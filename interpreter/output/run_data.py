@@ -4,7 +4,7 @@ DIR/samples.duckdb), for the plots, the report and the OEM export, which never s
 The Monte Carlo samples reach the plots as `Run.samples`: `{"samples": N, "events": {NAME:
 {"bplane": [[bdt_km, bdr_km], ...], "dv_m_s": [...]}}}`, over the samples with status "ok"
 (either list absent where the event has no B-plane or ΔV), read from the executor's store
-(interpreter/montecarlo.py: one JSON result per sample, with its events as in summary.json).
+(interpreter/montecarlo/executor.py: one JSON result per sample, with its events as in summary.json).
 """
 
 from __future__ import annotations
@@ -136,7 +136,7 @@ def load(folder: Path) -> Run:
 
 def _read_samples(folder: Path) -> dict[str, Any]:
     """Per event, the B-plane points and ΔV of the successful samples in DIR/samples.duckdb."""
-    from mis.interpreter.montecarlo import MonteCarloError, read_store
+    from mis.interpreter.montecarlo.executor import MonteCarloError, read_store
 
     try:
         _, results = read_store(folder)

@@ -6,8 +6,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from mis.interpreter.execute import run
-from mis.interpreter.session import check_text
+from mis.interpreter.run.execute import run
+from mis.interpreter.frontend.session import check_text
 
 # A translunar coast tracked for 8 h from three stations, with small injection errors (0.1 km,
 # 0.1 m/s: the linearised filter of simulate mode stays in the linear regime); {world} and {bias}
@@ -50,7 +50,7 @@ def checked_scenario(source: str):
 
 
 class Capture:
-    """A recorder (interpreter/runner.py Recorder) keeping what a run streams."""
+    """A recorder (interpreter/run/runner.py Recorder) keeping what a run streams."""
 
     def __init__(self):
         self.states: dict[str, list] = {}  # vehicle -> [(et, x)]

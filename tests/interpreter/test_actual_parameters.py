@@ -15,12 +15,12 @@ import pytest
 import scipy.linalg
 from scenario_runs import final_covariance
 
-from mis.interpreter.execute import run
-from mis.interpreter.mc_run import montecarlo
-from mis.interpreter.navigation import parameters
-from mis.interpreter.session import check_text
-from mis.interpreter.simulation import SampleLayer
-from mis.interpreter.statistics import chi2_ppf
+from mis.interpreter.run.execute import run
+from mis.interpreter.montecarlo.sample import montecarlo
+from mis.interpreter.navigation.covariance import parameters
+from mis.interpreter.frontend.session import check_text
+from mis.interpreter.navigation.simulation import SampleLayer
+from mis.interpreter.montecarlo.statistics import chi2_ppf
 from mis.stdlib.environment import Environment
 from mis.stdlib.ephemeris import Ephemeris
 from mis.stdlib.measurements import GeodeticStation, displaced, station_range, station_range_rate

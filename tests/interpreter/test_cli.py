@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 from mcap.reader import make_reader
 
-from mis.interpreter.diagnostics import Diagnostic, Span, to_github_annotation
+from mis.grammar.diagnostics import Diagnostic, Span, to_github_annotation
 
 ROOT = Path(__file__).resolve().parents[2]
 SCENARIOS = ROOT / "scenarios"

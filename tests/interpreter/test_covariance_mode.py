@@ -6,8 +6,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from mis.interpreter.execute import run
-from mis.interpreter.session import check_text
+from mis.interpreter.run.execute import run
+from mis.interpreter.frontend.session import check_text
 
 HEADER = '''mission "cov" {{
   epoch 2026-03-01T00:00:00 UTC

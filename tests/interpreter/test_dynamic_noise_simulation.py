@@ -16,11 +16,11 @@ import scipy.linalg
 from scenario_runs import TRACKED_COAST as COAST
 from scenario_runs import checked_scenario, final_covariance
 
-from mis.interpreter.execute import run
-from mis.interpreter.mc_run import montecarlo
-from mis.interpreter.navigation import CovarianceLayer
-from mis.interpreter.simulation import SampleLayer
-from mis.interpreter.statistics import chi2_ppf
+from mis.interpreter.run.execute import run
+from mis.interpreter.montecarlo.sample import montecarlo
+from mis.interpreter.navigation.covariance import CovarianceLayer
+from mis.interpreter.navigation.simulation import SampleLayer
+from mis.interpreter.montecarlo.statistics import chi2_ppf
 from mis.stdlib.estimation import dynamic_noise
 
 # A translunar coast tracked for 8 h (scenario_runs.TRACKED_COAST). Its small

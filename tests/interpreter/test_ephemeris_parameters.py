@@ -15,10 +15,10 @@ import numpy as np
 import pytest
 from scenario_runs import checked_scenario, covariance_run
 
-from mis.interpreter.execute import environment, make_propagator_for, run
-from mis.interpreter.graph import build
-from mis.interpreter.navigation import CovarianceLayer, difference_step, plan
-from mis.interpreter.session import check_text
+from mis.interpreter.run.execute import environment, make_propagator_for, run
+from mis.interpreter.frontend.graph import build
+from mis.interpreter.navigation.covariance import CovarianceLayer, difference_step, plan
+from mis.interpreter.frontend.session import check_text
 from mis.stdlib import ephemeris_elements as ee
 from mis.stdlib.bodies import BODIES
 from mis.stdlib.conics import (

@@ -1,5 +1,5 @@
 """The ephemeris refit of a shifted environment restricted to the run's window (Environment.window,
-interpreter/execute.py reach). Truths: inside the window the windowed refit is the full refit (the
+interpreter/run/execute.py reach). Truths: inside the window the windowed refit is the full refit (the
 positions to 1e-12 of themselves, 1e-9 of the displacement; the refit records to 1e-9 of their
 change), every record
 outside it is the unshifted ephemeris's, bit for bit; a covariance run with the Moon's six elements
@@ -13,8 +13,8 @@ import numpy as np
 import pytest
 from scenario_runs import Capture, checked_scenario
 
-from mis.interpreter import execute
-from mis.interpreter.execute import run
+from mis.interpreter.run import execute
+from mis.interpreter.run.execute import run
 from mis.stdlib import ephemeris_elements as ee
 from mis.stdlib.bodies import BODIES
 from mis.stdlib.environment import Environment
@@ -136,7 +136,7 @@ def test_runs_with_the_window_give_the_full_refits_results(monkeypatch):
 
 
 def _graph(s):
-    from mis.interpreter.graph import build
+    from mis.interpreter.frontend.graph import build
 
     t0 = s.mission.epoch.et
     return build(s, t0), t0

@@ -14,9 +14,9 @@ import numpy as np
 import pytest
 from scenario_runs import run_text
 
-from mis.interpreter.execute import environment, run_montecarlo
-from mis.interpreter.montecarlo import read_store
-from mis.interpreter.session import check_text
+from mis.interpreter.run.execute import environment, run_montecarlo
+from mis.interpreter.montecarlo.executor import read_store
+from mis.interpreter.frontend.session import check_text
 from mis.stdlib import fixed_angle
 from mis.stdlib.conics import Elements, keplerian_to_cartesian
 from mis.stdlib.kepler import kepler_step

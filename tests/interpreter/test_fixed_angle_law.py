@@ -10,8 +10,8 @@ import numpy as np
 import pytest
 from scenario_runs import run_text
 
-from mis.interpreter.execute import environment, make_propagator_for
-from mis.interpreter.session import check_text
+from mis.interpreter.run.execute import environment, make_propagator_for
+from mis.interpreter.frontend.session import check_text
 from mis.stdlib import injection
 from mis.stdlib.guidance import fta_policy
 from mis.stdlib.propagators.base import EventSpec

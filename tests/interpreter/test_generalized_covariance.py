@@ -11,10 +11,10 @@ import pytest
 from scenario_runs import TRACKED_COAST as COAST
 from scenario_runs import checked_scenario, covariance_run
 
-from mis.interpreter.execute import run
-from mis.interpreter.runner import unsupported
-from mis.interpreter.session import check_text
-from mis.interpreter.statistics import chi2_ppf
+from mis.interpreter.run.execute import run
+from mis.interpreter.run.runner import unsupported
+from mis.interpreter.frontend.session import check_text
+from mis.interpreter.montecarlo.statistics import chi2_ppf
 
 # A translunar coast tracked for 8 h. Injection errors of 0.1 km and 0.1 m/s keep the linearised
 # filter of simulate mode (its default, not extended) in the linear regime the theory describes

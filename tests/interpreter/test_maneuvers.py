@@ -9,8 +9,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from mis.interpreter.execute import run
-from mis.interpreter.session import check_file, check_text
+from mis.interpreter.run.execute import run
+from mis.interpreter.frontend.session import check_file, check_text
 
 ROOT = Path(__file__).resolve().parents[2]
 

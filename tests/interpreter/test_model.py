@@ -7,9 +7,9 @@ import math
 
 import pytest
 
-from mis.interpreter.load import load_text
-from mis.interpreter.model.scenario import CartesianState, InjectionState, KeplerianState
-from mis.interpreter.session import check_text
+from mis.interpreter.frontend.load import load_text
+from mis.interpreter.frontend.model.scenario import CartesianState, InjectionState, KeplerianState
+from mis.interpreter.frontend.session import check_text
 
 HEADER = 'mission "m" {\n  epoch 2026-03-01T00:00:00 UTC\n}\n'
 START = 'initial start at T0 { state cartesian ICRF Earth { r [7000, 0, 0] km; v [0, 7.5, 0] km/s } }\n'

@@ -12,8 +12,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from mis.interpreter.montecarlo import read_store
-from mis.interpreter.statistics import chi2_ppf
+from mis.interpreter.montecarlo.executor import read_store
+from mis.interpreter.montecarlo.statistics import chi2_ppf
 
 MIS = Path(sys.executable).parent / "mis"
 

@@ -14,7 +14,7 @@ import jsonschema
 import numpy as np
 import pytest
 
-from mis.interpreter.session import check_file, check_text
+from mis.interpreter.frontend.session import check_file, check_text
 
 ROOT = Path(__file__).resolve().parents[2]
 MIS = Path(sys.executable).parent / "mis"

@@ -16,7 +16,7 @@ from mcap.reader import make_reader
 from scenario_runs import Capture
 from scenario_runs import run_text as run_text_in
 
-from mis.interpreter.session import check_text
+from mis.interpreter.frontend.session import check_text
 from mis.stdlib.kepler import kepler_step
 
 MU_EARTH = 398600.436233
@@ -216,7 +216,7 @@ def test_a_mini_declaration_names_its_three_miniprobes():
 measure second at [T0 + 3 h] { vehicle minis_2; range center { sigma 1 km } }
 probe_release spin at T0 + 1 h { probe minis; spin_rate 60 deg/s; boom 2 m }
 """
-    from mis.interpreter.navigation import main_schedules, probe_schedules
+    from mis.interpreter.navigation.covariance import main_schedules, probe_schedules
 
     s = check_text(text).loaded.scenario
     assert [x.name for x in main_schedules(s)] == ["bus_track"]

@@ -18,12 +18,12 @@ import pytest
 from mcap.reader import make_reader
 from scenario_runs import Capture, checked_scenario
 
-from mis.interpreter import statistics
-from mis.interpreter.execute import run
-from mis.interpreter.mc_run import sample
-from mis.interpreter.montecarlo import Job
+from mis.interpreter.montecarlo import statistics
+from mis.interpreter.run.execute import run
+from mis.interpreter.montecarlo.sample import sample
+from mis.interpreter.montecarlo.executor import Job
 from mis.interpreter.output import schemas
-from mis.interpreter.probe_navigation import probe_generator
+from mis.interpreter.navigation.probes import probe_generator
 
 MIS = Path(sys.executable).parent / "mis"
 SEED = 7

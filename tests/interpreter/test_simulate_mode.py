@@ -7,9 +7,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from mis.interpreter.execute import run
-from mis.interpreter.session import check_text
-from mis.interpreter.statistics import chi2_ppf
+from mis.interpreter.run.execute import run
+from mis.interpreter.frontend.session import check_text
+from mis.interpreter.montecarlo.statistics import chi2_ppf
 
 SCENARIO = '''mission "sim" {{
   epoch 2026-02-28T16:27:47.799 UTC

@@ -2,8 +2,8 @@
 
 from __future__ import annotations
 
-from mis.interpreter import syntax as st
-from mis.interpreter.syntax import parse
+from mis.grammar import syntax as st
+from mis.grammar.syntax import parse
 
 EVERY_CONSTRUCT = '''\
 # a comment line

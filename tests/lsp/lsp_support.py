@@ -178,7 +178,7 @@ def apply_edits(text: str, edits: list[lsp.TextEdit]) -> str:
 
 def expected_diagnostics(text: str, path: str) -> list[tuple]:
     """`mis check`'s diagnostics of a text, as (range, severity, message) an editor shows."""
-    from mis.interpreter.session import check_text
+    from mis.interpreter.frontend.session import check_text
 
     out = []
     for d in check_text(text, path).diagnostics:

@@ -1,4 +1,4 @@
-"""The formatter (interpreter/format.py): idempotent, meaning-preserving (the formatted text
+"""The formatter (grammar/format.py): idempotent, meaning-preserving (the formatted text
 loads to the same model), comment-preserving, and the documented style."""
 
 from __future__ import annotations
@@ -8,9 +8,9 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from lsp_support import NON_ASCII, SCENARIOS
 
-from mis.interpreter.format import LINE_LIMIT, format_text, formatted, lex
-from mis.interpreter.session import check_text
-from mis.interpreter.syntax import parse
+from mis.grammar.format import LINE_LIMIT, format_text, formatted, lex
+from mis.interpreter.frontend.session import check_text
+from mis.grammar.syntax import parse
 
 HEADER = 'mission "x" {\n  epoch 2026-01-01T00:00:00 UTC\n}\n'
 

@@ -15,7 +15,7 @@ import pytest
 
 from lsp_support import ROOT
 
-from mis.interpreter.syntax import keywords
+from mis.grammar.syntax import keywords
 from mis.lsp.textmate import grammar, grammar_json
 
 VSCODE = ROOT / "lsp" / "vscode"

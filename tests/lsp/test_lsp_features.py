@@ -7,11 +7,11 @@ from __future__ import annotations
 import pytest
 from lsp_support import NON_ASCII, SCENARIOS
 
-from mis.interpreter import plugins
-from mis.interpreter.lower import _keys
-from mis.interpreter.model.scenario import Engine, InitialEvent, MidcourseEvent, Station
-from mis.interpreter.syntax import keywords
-from mis.interpreter.units import units_for
+from mis.interpreter.frontend import plugins
+from mis.interpreter.frontend.lower import _keys
+from mis.interpreter.frontend.model.scenario import Engine, InitialEvent, MidcourseEvent, Station
+from mis.grammar.syntax import keywords
+from mis.interpreter.frontend.units import units_for
 from mis.lsp.actions import code_actions
 from mis.lsp.analysis import analyse
 from mis.lsp.complete import complete

@@ -23,9 +23,9 @@ from lsp_support import start as initialize
 from lsprotocol import types as lsp
 from pytest_lsp import LanguageClient
 
-from mis.interpreter.format import formatted
-from mis.interpreter.session import check_text
-from mis.interpreter.syntax import parse
+from mis.grammar.format import formatted
+from mis.interpreter.frontend.session import check_text
+from mis.grammar.syntax import parse
 from mis.lsp.actions import code_actions
 from mis.lsp.analysis import analyse
 from mis.lsp.complete import complete

@@ -9,8 +9,8 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from lsp_support import NON_ASCII, SCENARIOS
 
-from mis.interpreter.session import check_text
-from mis.interpreter.syntax import parse
+from mis.interpreter.frontend.session import check_text
+from mis.grammar.syntax import parse
 from mis.lsp.analysis import check_document
 from mis.lsp.incremental import IncrementalParser, boundaries
 

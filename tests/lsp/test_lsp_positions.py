@@ -9,7 +9,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from lsp_support import NON_ASCII
 
-from mis.interpreter.diagnostics import Span
+from mis.grammar.diagnostics import Span
 from mis.lsp.positions import UTF8, UTF16, UTF32, LineIndex, Pos
 
 ENCODED = {UTF16: ("utf-16-le", 2), UTF8: ("utf-8", 1), UTF32: ("utf-32-le", 4)}

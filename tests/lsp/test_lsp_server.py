@@ -28,8 +28,8 @@ from lsp_support import (
 from lsprotocol import types as lsp
 from pytest_lsp import LanguageClient, client_capabilities
 
-from mis.interpreter.format import format_text
-from mis.interpreter.units import units_for
+from mis.grammar.format import format_text
+from mis.interpreter.frontend.units import units_for
 from mis.stdlib import catalog
 
 pytestmark = pytest.mark.asyncio(loop_scope="module")

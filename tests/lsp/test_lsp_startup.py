@@ -21,7 +21,7 @@ def test_the_server_imports_nothing_numeric():
         "from mis.lsp.complete import complete\n"
         "from mis.lsp.hover import hover\n"
         "from mis.lsp.outline import semantic_tokens\n"
-        "from mis.interpreter.format import format_text\n"
+        "from mis.grammar.format import format_text\n"
         "for p in sys.argv[1:]:\n"
         "    text = pathlib.Path(p).read_text()\n"
         "    a = analyse(text); complete(text, len(text) // 2, a.index); hover(a, len(text) // 3)\n"

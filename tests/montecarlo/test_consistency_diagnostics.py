@@ -1,4 +1,4 @@
-"""Consistency diagnostics of one simulated run (interpreter/statistics.py): NIS and NEES bounds against
+"""Consistency diagnostics of one simulated run (interpreter/montecarlo/statistics.py): NIS and NEES bounds against
 scipy.stats.chi2, their behaviour on consistent and optimistic filters, STEAP §6.4's residual-ratio
 histogram against the normal CDF and STEAP's own table, and the divergence flag on STEAP's (6.16)."""
 
@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 from scipy import stats
 
-from mis.interpreter import statistics as st
+from mis.interpreter.montecarlo import statistics as st
 
 # STEAP §6.4: the first 200 residual ratios of the example run, by interval (K < -5/2 first)
 STEAP_COUNTS = (4, 9, 55, 79, 38, 13, 2)

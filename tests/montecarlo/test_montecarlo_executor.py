@@ -1,4 +1,4 @@
-"""The Monte Carlo executor (interpreter/montecarlo.py) against its promises: results depend only on
+"""The Monte Carlo executor (interpreter/montecarlo/executor.py) against its promises: results depend only on
 (seed, index), whatever runs them (this process, a process pool, a Dask cluster); finished samples survive
 interruptions, dead workers and a killed run, and a resume ends where an uninterrupted run ends; a failed or
 raising sample is a recorded result; bad input fails early and writes nothing.
@@ -21,7 +21,7 @@ import duckdb
 import numpy as np
 import pytest
 
-from mis.interpreter.montecarlo import (
+from mis.interpreter.montecarlo.executor import (
     STORE_NAME,
     Job,
     MonteCarloError,
@@ -190,7 +190,7 @@ KILLED_RUN = """
 import os, sys, time
 sys.path.insert(0, {here!r})
 import test_montecarlo_executor as t
-from mis.interpreter.montecarlo import run_samples
+from mis.interpreter.montecarlo.executor import run_samples
 
 def hanging_sample(job, index):
     if index == 300:
@@ -312,7 +312,7 @@ def test_malformed_sample_results_become_failed_results_with_reasons(tmp_path):
 
 
 def test_short_samples_go_out_in_chunks_of_about_a_quarter_second_of_work():
-    from mis.interpreter.montecarlo import CHUNK_SECONDS, _Chunker
+    from mis.interpreter.montecarlo.executor import CHUNK_SECONDS, _Chunker
 
     chunker = _Chunker(list(range(100_000)), slots=4)
     assert chunker.take() == [0]  # no sample time known yet: one by one

@@ -1,4 +1,4 @@
-"""The `montecarlo` block (interpreter/statistics.py) against numpy on known data, the Wilson interval
+"""The `montecarlo` block (interpreter/montecarlo/statistics.py) against numpy on known data, the Wilson interval
 against a hand computation, the χ² and normal quantiles against scipy, and the comparison with covariance
 mode against its χ² definition."""
 
@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 from scipy import stats
 
-from mis.interpreter import statistics as st
+from mis.interpreter.montecarlo import statistics as st
 from mis.stdlib.reports import ellipse as reports_ellipse
 
 

@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 from output_support import SCENARIOS, mis
 
-from mis.interpreter.montecarlo import Job, read_store, run_samples, sample_rng
+from mis.interpreter.montecarlo.executor import Job, read_store, run_samples, sample_rng
 from mis.interpreter.output import plots, run_data
 from mis.interpreter.output.mcap_recorder import McapRecorder
 from mis.stdlib.kepler import kepler_step

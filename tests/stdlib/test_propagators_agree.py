@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from mis.interpreter import plugins
+from mis.interpreter.frontend import plugins
 from mis.stdlib import catalog
 from mis.stdlib.environment import Environment
 from mis.stdlib.ephemeris import Ephemeris

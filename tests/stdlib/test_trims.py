@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 from scipy.optimize import minimize
 
-from mis.interpreter import plugins
+from mis.interpreter.frontend import plugins
 from mis.stdlib import catalog
 from mis.stdlib.conics import Elements, cartesian_to_keplerian, keplerian_to_cartesian
 from mis.stdlib.environment import Environment

@@ -24,7 +24,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from mis.interpreter import plugins
+from mis.interpreter.frontend import plugins
 from mis.stdlib import catalog
 from mis.stdlib.bodies import BODIES
 from mis.stdlib.environment import Environment

@@ -9,7 +9,7 @@ import math
 import numpy as np
 import pytest
 
-from mis.interpreter import plugins
+from mis.interpreter.frontend import plugins
 from mis.stdlib import catalog
 from mis.stdlib.bodies import BODIES, soi_radius
 from mis.stdlib.bplane import bplane

@@ -1,0 +1,302 @@
+"""Load a scenario from .mis text or its JSON form: parse, lower, validate, check names.
+
+`load_text` / `load_json` never raise for bad input: they return the scenario (or None) and
+every diagnostic found, positioned where the text allows.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, field
+from typing import Any, get_args, get_origin
+
+from pydantic import TypeAdapter, ValidationError
+
+from mis.grammar.diagnostics import Diagnostic, Span, has_errors, unknown_name
+from mis.interpreter.frontend.lower import Lowering
+from mis.interpreter.frontend.model.base import MisModel, Ref, attach_spans, ref_kind
+from mis.interpreter.frontend.model.scenario import Scenario
+from mis.grammar.syntax import Document, parse
+from mis.interpreter.frontend.units import parse_unit
+from mis.stdlib.bodies import BODY_NAMES
+
+
+@dataclass
+class Loaded:
+    scenario: Scenario | None
+    diagnostics: list[Diagnostic] = field(default_factory=list)
+    document: Document | None = None
+
+    @property
+    def ok(self) -> bool:
+        """A scenario without errors: the only kind that is run."""
+        return self.scenario is not None and not has_errors(self.diagnostics)
+
+
+def load_text(text: str) -> Loaded:
+    if not text.strip():
+        return Loaded(None, [Diagnostic("the file is empty; a scenario starts with mission \"TITLE\" { epoch ... }",
+                                        Span(1, 1, 1, 1), code="empty")])
+    doc = parse(text)
+    lowering = Lowering()
+    data = lowering.document(doc)
+    diags = doc.diagnostics + lowering.diagnostics
+    scenario = _validate(data, _Where(lowering.spans, lowering.failed, lowering.units), diags)
+    diags.sort(key=lambda d: (d.span.line, d.span.column) if d.span else (0, 0))
+    return Loaded(scenario, _dedupe(diags), doc)
+
+
+def load_json(text: str) -> Loaded:
+    try:
+        data = json.loads(text)
+    except json.JSONDecodeError as e:
+        return Loaded(None, [Diagnostic(f"invalid JSON: {e.msg}", Span(e.lineno, e.colno, e.lineno, e.colno + 1),
+                                        code="json")])
+    if not isinstance(data, dict):
+        return Loaded(None, [Diagnostic("a JSON scenario is an object", None, code="json")])
+    diags: list[Diagnostic] = []
+    scenario = _validate(data, _Where({}, set(), {}), diags)
+    return Loaded(scenario, diags)
+
+
+def _dedupe(diags: list[Diagnostic]) -> list[Diagnostic]:
+    seen, out = set(), []
+    for d in diags:
+        key = (d.message, d.span)
+        if key not in seen:
+            seen.add(key)
+            out.append(d)
+    return out
+
+
+@dataclass
+class _Where:
+    """What the lowering recorded about paths: spans, refused values, units written."""
+
+    spans: dict[tuple, Span]
+    failed: set[tuple]
+    units: dict[tuple, str]
+
+
+_TAGS = ("kind", "plugin", "representation")
+
+
+def _path(loc: tuple, data: Any) -> tuple:
+    """A pydantic error location as a path into the data: union tags dropped."""
+    path: list = []
+    node = data
+    for elem in loc:
+        if isinstance(node, dict) and elem not in node and any(node.get(t) == elem for t in _TAGS):
+            continue  # the tag pydantic adds for a discriminated-union member
+        path.append(elem)
+        node = node.get(elem) if isinstance(node, dict) else node[elem] \
+            if isinstance(node, list) and isinstance(elem, int) and elem < len(node) else None
+    return tuple(path)
+
+
+def _validate(data: dict, where: _Where, diags: list[Diagnostic]) -> Scenario | None:
+    """Validate item by item (each event, station, ...), report every error, and build the
+    scenario from the items that are valid, so that the rest of the file (names, times) is
+    still checked and the model is usable by the language server."""
+    kept: dict[str, Any] = {}
+    dropped: dict[str, set[str]] = {}  # names of the items left out, so references to them stay quiet
+    spans: dict[tuple, Span] = {}
+    by_item: dict[tuple, list[tuple[tuple, Span]]] = {}  # (collection, index) -> the item's spans
+    for path, span in where.spans.items():
+        if _is_item_path(path, data):
+            by_item.setdefault(path[:2], []).append((path, span))
+        else:
+            spans[path] = span
+    for name, value in data.items():
+        info = Scenario.model_fields.get(name)
+        if info is None or not isinstance(value, list) or get_origin(info.annotation) is not list:
+            kept[name] = value
+            continue
+        adapter = TypeAdapter(get_args(info.annotation)[0])
+        good: list[Any] = []
+        for i, item in enumerate(value):
+            try:
+                adapter.validate_python(item)
+            except ValidationError as e:
+                _report(e, (name, i), item, where, diags)
+                _note_names(name, item, dropped)
+                continue
+            for path, span in by_item.get((name, i), ()):  # renumber the spans of the items kept
+                spans[(name, len(good)) + path[2:]] = span
+            good.append(item)
+        kept[name] = good
+    try:
+        scenario = Scenario.model_validate(kept)
+    except ValidationError as e:
+        _report(e, (), kept, where, diags)
+        # check the rest of the file against a stand-in header; the result is never `ok`
+        kept["mission"] = {"title": "(invalid mission)", "epoch": {"iso": "2000-01-01T12:00:00", "scale": "TDB"}}
+        try:
+            scenario = Scenario.model_validate(kept)
+        except ValidationError:
+            return None
+        spans = {k: v for k, v in spans.items() if k[:1] != ("mission",)}
+    attach_spans(scenario, (), spans)
+    diags.extend(check_names(scenario, dropped))
+    return scenario
+
+
+_ITEM_KINDS = {"events": "event", "stations": "station", "sensors": "sensor", "stars": "star",
+               "spacecraft": "spacecraft", "worlds": "world"}
+_PARTS = {"engines": "engine", "motors": "motor", "probes": "probe"}
+
+
+def _note_names(collection: str, item: Any, dropped: dict[str, set[str]]) -> None:
+    """The names an invalid item (and, for a spacecraft, its parts) would have declared."""
+    kind = _ITEM_KINDS.get(collection)
+    if kind is None or not isinstance(item, dict):
+        return
+    if isinstance(item.get("name"), str):
+        dropped.setdefault(kind, set()).add(item["name"])
+    for key, part in _PARTS.items():
+        for p in item.get(key) or []:
+            if isinstance(p, dict) and isinstance(p.get("name"), str):
+                dropped.setdefault(part, set()).add(p["name"])
+
+
+def _is_item_path(path: tuple, data: dict) -> bool:
+    return len(path) >= 2 and isinstance(path[1], int) and isinstance(data.get(path[0]), list)
+
+
+def _report(e: ValidationError, prefix: tuple, data: Any, where: _Where, diags: list[Diagnostic]) -> None:
+    for err in e.errors():
+        path = prefix + _path(tuple(err["loc"]), data)
+        d = _from_pydantic(err, path, where)
+        if d is not None:
+            diags.append(d)
+
+
+def _locate(path: tuple, spans: dict[tuple, Span]) -> Span | None:
+    for i in range(len(path), -1, -1):
+        if path[:i] in spans:
+            return spans[path[:i]]
+    return None
+
+
+def _from_pydantic(err: dict[str, Any], path: tuple, where: _Where) -> Diagnostic | None:
+    for i in range(len(path) + 1):
+        if path[:i] in where.failed:
+            return None  # the lowering has already said what is wrong here
+    kind = err["type"]
+    if kind == "value_error" and any(f[:len(path)] == path for f in where.failed):
+        return None  # a validator of a block some of whose fields the lowering has refused (and dropped)
+    span = _locate(path, where.spans)
+    field_name = next((str(x) for x in reversed(path) if isinstance(x, str)), "")
+    if kind == "missing":
+        msg = f"missing '{field_name}'" + (f" in {_describe_path(path[:-1])}" if len(path) > 1 else "")
+    elif kind == "extra_forbidden":
+        msg = f"unknown key '{field_name}'" + (f" in {_describe_path(path[:-1])}" if len(path) > 1 else "")
+    elif kind in _LIMITS:
+        op, key = _LIMITS[kind]
+        msg = f"'{field_name}' must be {op} {_limit_text(err.get('ctx', {}).get(key), where.units.get(path))}"
+    elif kind == "value_error":
+        msg = str(err["msg"]).removeprefix("Value error, ")
+    else:
+        msg = f"'{field_name}': {err['msg'][0].lower()}{err['msg'][1:]}" if field_name else err["msg"]
+    return Diagnostic(msg, span, code="invalid")
+
+
+_LIMITS = {"greater_than": (">", "gt"), "greater_than_equal": (">=", "ge"),
+           "less_than": ("<", "lt"), "less_than_equal": ("<=", "le")}
+
+
+def _limit_text(limit: Any, unit: str | None) -> str:
+    """A bound of a field (in mis units) in the unit the user wrote, e.g. '90 deg'."""
+    if not isinstance(limit, (int, float)):
+        return str(limit)
+    if unit is None or limit == 0:
+        return f"{limit:g}"
+    return f"{limit / parse_unit(unit).factor:.6g} {unit}"
+
+
+def _describe_path(path: tuple) -> str:
+    return " ".join(str(p) for p in path)
+
+
+# ---- names -----------------------------------------------------------------------------------------
+
+
+def namespaces(s: Scenario) -> dict[str, list[str]]:
+    """The names each kind of reference can resolve to."""
+    return {
+        "body": list(BODY_NAMES),
+        "station": [x.name for x in s.stations],
+        "sensor": [x.name for x in s.sensors],
+        "star": [x.name for x in s.stars],
+        "spacecraft": [x.name for x in s.spacecraft],
+        "vehicle": [*(x.name for x in s.spacecraft), *s.probe_vehicles()],
+        "event": [e.name for e in s.events],
+        "engine": [e.name for sc in s.spacecraft for e in sc.engines],
+        "motor": [m.name for sc in s.spacecraft for m in sc.motors],
+        "probe": [p.name for sc in s.spacecraft for p in sc.probes],
+        "world": [w.name for w in s.worlds],
+    }
+
+
+def check_names(s: Scenario, dropped: dict[str, set[str]] | None = None) -> list[Diagnostic]:
+    """Unknown references (with "did you mean") and duplicate names, anywhere in the model; the
+    names in `dropped` (of items reported invalid already) count as known."""
+    spaces = namespaces(s)
+    for kind, names in (dropped or {}).items():
+        spaces[kind] = [*spaces.get(kind, []), *sorted(names)]
+    diags: list[Diagnostic] = []
+    _walk_refs(s, spaces, diags)
+    for kind in ("station", "sensor", "star", "spacecraft", "event", "world"):
+        items = {"station": s.stations, "sensor": s.sensors, "star": s.stars, "spacecraft": s.spacecraft,
+                 "event": s.events, "world": s.worlds}[kind]
+        seen: dict[str, MisModel] = {}
+        for x in items:
+            if x.name in seen:
+                diags.append(Diagnostic(f"duplicate {kind} name '{x.name}'", x.span_of("name"), code="duplicate",
+                                        hints=(_first_at(seen[x.name]),) if seen[x.name].span_of() else ()))
+            else:
+                seen[x.name] = x
+    diags.extend(_probe_schedules(s))
+    if len(s.spacecraft) > 1:
+        for e in s.events:
+            if e.vehicle is None:
+                diags.append(Diagnostic(f"event '{e.name}' must name its vehicle: there are several spacecraft",
+                                        e.span_of("name"), code="ambiguous"))
+    return diags
+
+
+def _probe_schedules(s: Scenario) -> list[Diagnostic]:
+    """A schedule of a probe that no `probe_release` releases would never be processed."""
+    released = {e.probe for e in s.events if e.kind == "probe_release"}
+    probes = s.probe_vehicles()
+    out = []
+    for sched in s.schedules:
+        if sched.vehicle in probes and probes[sched.vehicle][0] not in released:
+            out.append(Diagnostic(
+                f"schedule '{sched.name}' measures probe '{sched.vehicle}', which no probe_release releases",
+                sched.span_of("vehicle"), code="unreleased-probe",
+                hints=(f"add `probe_release NAME at TIME {{ probe {probes[sched.vehicle][0]} }}`",)))
+    return out
+
+
+def _first_at(node: MisModel) -> str:
+    span = node.span_of()
+    return f"the first is on line {span.line}" if span else ""
+
+
+def _walk_refs(node: Any, spaces: dict[str, list[str]], diags: list[Diagnostic]) -> None:
+    if isinstance(node, MisModel):
+        for name, info in type(node).model_fields.items():
+            value = getattr(node, name)
+            kind = ref_kind(info.annotation) or next(
+                (m.kind for m in info.metadata if isinstance(m, Ref)), None)
+            if kind is not None and value is not None:
+                values = value if isinstance(value, (list, tuple)) else [value]
+                for v in values:
+                    if isinstance(v, str) and v not in spaces[kind]:
+                        diags.append(unknown_name(kind, v, spaces[kind], node.span_of(name), code="unknown-name"))
+            if get_origin(info.annotation) is not None or isinstance(value, (MisModel, list, tuple)):
+                _walk_refs(value, spaces, diags)
+    elif isinstance(node, (list, tuple)):
+        for item in node:
+            _walk_refs(item, spaces, diags)

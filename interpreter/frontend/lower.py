@@ -1,0 +1,632 @@
+"""Syntax tree -> the scenario model's input (plain dicts and lists in mis units), led by the
+model's types, recording the source span of every node and field at its path.
+
+The output is exactly the JSON form of a scenario, so text and JSON are validated by the same
+pydantic models. What the lowering checks itself is what only the text can say: which
+statement keys a block knows (with "did you mean"), units and their dimensions, the shape
+of values; everything else is pydantic's (interpreter/frontend/load.py maps its errors to spans).
+"""
+
+from __future__ import annotations
+
+import re
+import types
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Annotated, Any, Literal, Union, get_args, get_origin
+
+from pydantic import BaseModel
+
+from mis.interpreter.frontend import plugins
+from mis.grammar import syntax as st
+from mis.grammar.diagnostics import Diagnostic, Span, did_you_mean, unknown_name
+from mis.interpreter.frontend.model.base import Dim, Flag, MisModel
+from mis.interpreter.frontend.model.scenario import (
+    DECLARATIONS,
+    EVENT_CLASSES,
+    Condition,
+    EventBase,
+    Schedule,
+    Window,
+)
+from mis.interpreter.frontend.model.types import GEOMETRIC_EVENTS, Covariance, Epoch, Profile, TimeSpec
+from mis.interpreter.frontend.units import DIMENSIONS, UnitError, convert
+
+
+class _Bad(Exception):
+    def __init__(self, message: str, span: Span | None, hints: tuple[str, ...] = (), fixes=()):
+        super().__init__(message)
+        self.message, self.span, self.hints, self.fixes = message, span, hints, tuple(fixes)
+
+
+@dataclass(frozen=True, slots=True)
+class _Type:
+    """A field annotation taken apart: the base type, its metadata, and whether it is optional."""
+
+    base: Any
+    dim: str | None
+    flag: bool
+
+    @staticmethod
+    def of(annotation: Any) -> _Type:
+        dim, flag = None, False
+        while True:
+            origin = get_origin(annotation)
+            if origin is Annotated:
+                base, *meta = get_args(annotation)
+                for m in meta:
+                    if isinstance(m, Dim):
+                        dim = m.name
+                    elif isinstance(m, Flag):
+                        flag = True
+                annotation = base
+                continue
+            if origin in (Union, types.UnionType):
+                members = [a for a in get_args(annotation) if a is not type(None)]
+                if len(members) == 1:
+                    annotation = members[0]
+                    continue
+            return _Type(annotation, dim, flag)
+
+    def models(self) -> list[type[MisModel]]:
+        """The model classes this type accepts (one, or the members of a union)."""
+        if isinstance(self.base, type) and issubclass(self.base, BaseModel):
+            return [self.base]
+        if get_origin(self.base) in (Union, types.UnionType):
+            out = []
+            for a in get_args(self.base):
+                t = _Type.of(a)
+                out.extend(t.models())
+            return out
+        return []
+
+    def sequence_item(self) -> Any | None:
+        """The item annotation of list[X] / tuple[X, ...], else None."""
+        origin = get_origin(self.base)
+        if origin is list:
+            return get_args(self.base)[0]
+        if origin is tuple:
+            args = get_args(self.base)
+            if len(args) == 2 and args[1] is Ellipsis:
+                return args[0]
+        return None
+
+    def fixed_tuple(self) -> tuple[Any, ...] | None:
+        if get_origin(self.base) is tuple:
+            args = get_args(self.base)
+            if not (len(args) == 2 and args[1] is Ellipsis):
+                return args
+        return None
+
+
+def _field_type(cls: type[MisModel], name: str) -> _Type:
+    info = cls.model_fields[name]
+    ann = info.annotation
+    if info.metadata:
+        ann = Annotated[(ann, *info.metadata)]
+    return _Type.of(ann)
+
+
+def _field_by_key(cls: type[MisModel], key: str) -> str | None:
+    """The field a statement key (or keyword argument) fills: the field's name or its alias."""
+    key = getattr(cls, "statement_keys", {}).get(key, key)
+    for name, info in cls.model_fields.items():
+        if info.alias == key or (info.alias is None and name == key):
+            return name
+    return None
+
+
+def _header_fields(cls: type[MisModel]) -> tuple[str, ...]:
+    """Fields written in an item's header rather than as statements (an event's kind, name, time)."""
+    return ("kind", "name", "time") if issubclass(cls, EventBase) else ()
+
+
+def _keys(cls: type[MisModel]) -> list[str]:
+    """The statement keys a block of this model accepts."""
+    singular = {v: k for k, v in getattr(cls, "statement_keys", {}).items()}
+    out = []
+    for name, info in cls.model_fields.items():
+        if name in cls.positional or name in _header_fields(cls):
+            continue
+        out.append(singular.get(name, info.alias or name))
+    for kind in cls.plugin_lists.values():
+        out.extend(plugins.names(kind))
+    return out
+
+
+def _literal_choices(base: Any) -> tuple[Any, ...] | None:
+    return get_args(base) if get_origin(base) is Literal else None
+
+
+def _discriminator(cls: type[MisModel]) -> str | None:
+    return cls.positional[0] if cls.positional else None
+
+
+# ---- values --------------------------------------------------------------------------------------
+
+
+def _number(v: st.Value) -> float:
+    if isinstance(v, st.Number):
+        return v.value
+    if isinstance(v, st.Neg):
+        return -_number(v.operand)
+    raise _Bad(f"expected a number, not {_describe(v)}", _span(v))
+
+
+def _span(v: Any) -> Span | None:
+    return getattr(v, "span", None)
+
+
+def _describe(v: Any) -> str:
+    return {
+        st.Number: "a number", st.Quantity: "a quantity", st.String: "a string", st.Name: "a name",
+        st.Epoch: "an epoch", st.Call: "a call", st.ListValue: "a list", st.BinOp: "an expression",
+        st.Neg: "a negative value", st.Compare: "a comparison", st.Ramp: "a ramp",
+    }.get(type(v), "a value")
+
+
+def _quantity(v: st.Value, dim: str) -> float:
+    """A scalar quantity converted to mis units after checking its dimension."""
+    if isinstance(v, st.Neg):
+        return -_quantity(v.operand, dim)
+    if isinstance(v, st.Quantity) and isinstance(v.magnitude, st.Number):
+        try:
+            return convert(v.magnitude.value, v.unit, dim)
+        except UnitError as e:
+            raise _Bad(str(e), v.unit_span) from None
+    if isinstance(v, st.Number):
+        example = DIMENSIONS[dim][1]
+        raise _Bad(f"missing unit: expected {_a(dim)} {dim.replace('_', ' ')}, e.g. {v.text} {example}", v.span)
+    raise _Bad(f"expected {_a(dim)} {dim.replace('_', ' ')} (a number with a unit), not {_describe(v)}", _span(v))
+
+
+def _vector(v: st.Value, dim: str | None, size: int | None) -> list[float]:
+    """A vector `[x, y, z] km` (or a plain `[a, b]` when dim is None)."""
+    if dim is not None:
+        if not (isinstance(v, st.Quantity) and isinstance(v.magnitude, st.ListValue)):
+            if isinstance(v, st.ListValue):
+                items = [_quantity(x, dim) for x in v.items]  # [1 km, 2 km, 3 km]
+                return _sized(items, size, v)
+            raise _Bad(f"expected a vector like [1, 2, 3] {DIMENSIONS[dim][1]}, not {_describe(v)}", _span(v))
+        try:
+            factor = convert(1.0, v.unit, dim)
+        except UnitError as e:
+            raise _Bad(str(e), v.unit_span) from None
+        return _sized([_number(x) * factor for x in v.magnitude.items], size, v)
+    if not isinstance(v, st.ListValue):
+        raise _Bad(f"expected a list, not {_describe(v)}", _span(v))
+    return _sized([_number(x) for x in v.items], size, v)
+
+
+def _sized(items: list, size: int | None, v: st.Value) -> list:
+    if size is not None and len(items) != size:
+        raise _Bad(f"expected {size} components, got {len(items)}", _span(v))
+    return items
+
+
+def _a(word: str) -> str:
+    return "an" if word[:1] in "aeiou" else "a"
+
+
+def time_spec(v: st.Value, relation: str = "at", spans: dict[tuple, Span] | None = None,
+              path: tuple = ()) -> dict[str, Any]:
+    """`T0 + 14 h`, an epoch, `mc1 + 2 h`, `periapsis(Moon) - 1 h` -> a TimeSpec dict
+    (recording the spans of the event and body names in `spans` under `path`)."""
+    spans = {} if spans is None else spans
+    offset = 0.0
+    while isinstance(v, st.BinOp):
+        sign = 1.0 if v.op == "+" else -1.0
+        offset += sign * _quantity(v.right, "duration")
+        v = v.left
+    out: dict[str, Any] = {"relation": relation, "offset": offset}
+    if isinstance(v, st.Name):
+        if v.name == "T0":
+            out["base"] = "T0"
+        else:
+            out.update(base="event", event=v.name)
+            spans[path + ("event",)] = v.span
+    elif isinstance(v, st.Epoch):
+        out.update(base="epoch", epoch={"iso": v.text, "scale": v.scale or "UTC"})
+    elif isinstance(v, st.Call):
+        if v.name not in GEOMETRIC_EVENTS:
+            raise unknown_as_bad("geometric event", v.name, GEOMETRIC_EVENTS, v.name_span)
+        alt_ok = v.name == "impact" and len(v.args) == 2
+        if not (len(v.args) == 1 or alt_ok) or not isinstance(v.args[0], st.Name):
+            raise _Bad(f"{v.name}(...) takes one body name, e.g. {v.name}(Moon)"
+                       + (", and optionally an altitude: impact(Mars, 125 km)" if v.name == "impact" else ""), v.span)
+        out.update(base="geometric", geometric=v.name, body=v.args[0].name)
+        if alt_ok:
+            out["altitude"] = _quantity(v.args[1], "length")
+        spans[path + ("body",)] = v.args[0].span
+        spans[path + ("geometric",)] = v.name_span
+    else:
+        raise _Bad(
+            "expected a time: T0, an epoch, an event name or a geometric event such as "
+            "periapsis(Moon), plus or minus durations", _span(v))
+    return out
+
+
+def unknown_as_bad(kind: str, word: str, choices: Sequence[str], span: Span | None) -> _Bad:
+    d = unknown_name(kind, word, choices, span, code="unknown-name")
+    return _Bad(d.message, span, d.hints, d.fixes)
+
+
+def _profile(args: Sequence[st.Arg], dim: str) -> dict[str, Any]:
+    """`5 N`, `a -> b over T`, or `table([t, v], ...)` -> Profile dict."""
+    pos = [a for a in args if not isinstance(a, st.KeywordArg)]
+    kws = {a.keyword: a for a in args if isinstance(a, st.KeywordArg)}
+    if len(pos) != 1:
+        raise _Bad("expected one profile: a value, `a -> b over T`, or table([t, v], ...)", _span(args[0]) if args else None)
+    v = pos[0]
+    if isinstance(v, st.Ramp):
+        if "over" not in kws:
+            raise _Bad("a ramp needs its duration: `a -> b over T`", v.span)
+        return {"times": [0.0, _quantity(kws["over"].value, "duration")],
+                "values": [_quantity(v.start, dim), _quantity(v.end, dim)]}
+    if isinstance(v, st.Call) and v.name == "table":
+        times, values = [], []
+        for row in v.args:
+            if not (isinstance(row, st.ListValue) and len(row.items) == 2):
+                raise _Bad("each table row is [time, value]", _span(row))
+            times.append(_quantity(row.items[0], "duration"))
+            values.append(_quantity(row.items[1], dim))
+        return {"times": times, "values": values}
+    return {"times": [0.0], "values": [_quantity(v, dim)]}
+
+
+def _covariance_call(v: st.Value) -> dict[str, Any]:
+    if not (isinstance(v, st.Call) and v.name == "diag"):
+        raise _Bad("expected diag(σx, σy, σz, σvx, σvy, σvz) with units, or a block with sigma_r and sigma_v", _span(v))
+    if len(v.args) != 6:
+        raise _Bad(f"diag(...) takes 6 standard deviations (3 positions, 3 velocities), got {len(v.args)}", v.span)
+    dims = ("length",) * 3 + ("velocity",) * 3
+    return {"sigma": [_quantity(a, d) for a, d in zip(v.args, dims, strict=True)]}
+
+
+def _condition(v: st.Value) -> dict[str, Any]:
+    if not isinstance(v, st.Compare) or not isinstance(v.left, st.Name):
+        raise _Bad("expected a condition such as `dv < 1 m/s` or `miss < 100 km`", _span(v))
+    dims = {"dv": "velocity", "miss": "length"}
+    if v.left.name not in dims:
+        raise unknown_as_bad("condition quantity", v.left.name, list(dims), v.left.span)
+    if v.op not in ("<", "<=", ">", ">="):
+        raise _Bad("use <, <=, > or >= in a condition", v.span)
+    return {"quantity": v.left.name, "op": v.op, "value": _quantity(v.right, dims[v.left.name])}
+
+
+# ---- the lowering --------------------------------------------------------------------------------
+
+
+class Lowering:
+    """One pass over a Document; collects diagnostics instead of stopping at the first."""
+
+    def __init__(self) -> None:
+        self.diagnostics: list[Diagnostic] = []
+        self.spans: dict[tuple, Span] = {}
+        self.failed: set[tuple] = set()  # paths whose value was refused here (no second report)
+        self.units: dict[tuple, str] = {}  # the unit written at a path, to phrase limits in it
+        self._current: tuple = ()  # the path of the value being converted
+
+    def error(self, bad: _Bad, path: tuple | None = None) -> None:
+        self.diagnostics.append(Diagnostic(bad.message, bad.span, code="invalid", hints=bad.hints, fixes=bad.fixes))
+        if path is not None:
+            self.failed.add(path)
+
+    # -- items
+    def document(self, doc: st.Document) -> dict[str, Any]:
+        out: dict[str, Any] = {}
+        seen_single: dict[str, st.Item] = {}
+        names: dict[str, int] = {}
+        for item in doc.items:
+            if item.category == "declaration":
+                field, cls, many = DECLARATIONS[item.keyword]
+                if many:
+                    path = (field, len(out.setdefault(field, [])))
+                elif field in seen_single:
+                    self.error(_Bad(f"a second '{item.keyword}' block; there can be only one", item.keyword_span))
+                    continue
+                else:
+                    seen_single[field] = item
+                    path = (field,)
+                args = [st.Name(item.name, item.name_span)] if item.name is not None else []
+                data = self.model(cls, args, [], self._statements(item), path, item.span)
+                if many:
+                    out[field].append(data)
+                else:
+                    out[field] = data
+            elif item.category == "schedule":
+                path = ("schedules", len(out.setdefault("schedules", [])))
+                data = self.model(Schedule, [st.Name(item.name, item.name_span)], [], self._statements(item), path, item.span)
+                data["window"] = self.window(item.timing, path + ("window",))
+                out["schedules"].append(data)
+            else:
+                out.setdefault("events", []).append(self.event(item, len(out.get("events", [])), names))
+        if "mission" not in out:
+            first = doc.items[0].span if doc.items else Span(1, 1, 1, 1)
+            self.diagnostics.append(Diagnostic(
+                "no 'mission' block: a scenario starts with mission \"TITLE\" { epoch ... }",
+                Span(first.line, first.column, first.line, first.column), code="missing"))
+            self.failed.add(("mission",))
+        return out
+
+    @staticmethod
+    def _statements(item: st.Item) -> tuple[st.Statement, ...]:
+        return item.block.statements if item.block is not None else ()
+
+    def event(self, item: st.Item, index: int, names: dict[str, int]) -> dict[str, Any]:
+        cls = EVENT_CLASSES[item.keyword]
+        path = ("events", index)
+        if item.name is not None:
+            name = item.name
+        else:  # unnamed events are named by their kind: terminate, predict_2, ...
+            names[item.keyword] = names.get(item.keyword, 0) + 1
+            name = item.keyword if names[item.keyword] == 1 else f"{item.keyword}_{names[item.keyword]}"
+        data = self.model(cls, [], [], self._statements(item), path, item.span)
+        data["kind"] = item.keyword
+        data["name"] = name
+        self.spans[path + ("name",)] = item.name_span or item.keyword_span
+        if item.timing is not None:
+            self.spans[path + ("time",)] = _span(item.timing.expr) or item.timing.span
+            try:
+                data["time"] = time_spec(item.timing.expr, item.timing.keyword, self.spans, path + ("time",))
+            except _Bad as bad:
+                self.error(bad, path + ("time",))
+        return data
+
+    def window(self, timing: st.Timing | None, path: tuple) -> dict[str, Any]:
+        if timing is None:
+            return {}
+        self.spans[path] = timing.span
+        try:
+            if timing.keyword == "cadence":
+                return {"start": time_spec(timing.start), "stop": time_spec(timing.stop),
+                        "step": _quantity(timing.step, "duration")}
+            if isinstance(timing.expr, st.ListValue):
+                return {"times": [time_spec(t) for t in timing.expr.items]}
+            return {"times": [time_spec(timing.expr)]}
+        except _Bad as bad:
+            self.error(bad, path)
+            return {}
+
+    # -- models
+    def model(self, cls: type[MisModel], args: Sequence[st.Arg], kwargs: Sequence[st.KeywordArg],
+              statements: Sequence[st.Statement], path: tuple, span: Span | None) -> dict[str, Any]:
+        out: dict[str, Any] = {}
+        if span is not None:
+            self.spans[path] = span
+        positional = [a for a in args if not isinstance(a, st.KeywordArg)]
+        keywords = [a for a in args if isinstance(a, st.KeywordArg)] + list(kwargs)
+        for i, arg in enumerate(positional):
+            if i >= len(cls.positional):
+                self.error(_Bad(f"too many values: expected at most {len(cls.positional)}"
+                                f" ({', '.join(cls.positional) or 'none'})", _span(arg)))
+                break
+            self._put(out, cls, cls.positional[i], [arg], path, _span(arg))
+        for kw in keywords:
+            name = _field_by_key(cls, kw.keyword)
+            if name is None:
+                self.error(_Bad(f"'{kw.keyword}' does not apply here", kw.keyword_span))
+                continue
+            self._put(out, cls, name, [kw.value], path, kw.span)
+        groups: dict[str, list[st.Statement]] = {}
+        for s in statements:
+            groups.setdefault(s.key, []).append(s)
+        for key, stmts in groups.items():
+            self._statement_group(out, cls, key, stmts, path)
+        return out
+
+    def _statement_group(self, out: dict, cls: type[MisModel], key: str, stmts: list[st.Statement], path: tuple) -> None:
+        name = _field_by_key(cls, key)
+        if name is None or name in _header_fields(cls):
+            for field, kind in cls.plugin_lists.items():
+                if key in plugins.names(kind):
+                    items = out.setdefault(field, [])
+                    for s in stmts:
+                        member = plugins.params_model(kind, key)
+                        p = path + (field, len(items))
+                        items.append(self.model(member, [st.Name(key, s.key_span), *s.args], [],
+                                                s.block.statements if s.block else (), p, s.span))
+                    return
+            empty = [kind for kind in cls.plugin_lists.values() if not plugins.names(kind)]
+            for s in stmts:
+                d = unknown_name("key", key, _keys(cls), s.key_span, code="unknown-key", where=self._where(cls))
+                hints = d.hints + tuple(f"this version of mis has no {kind} plugins yet" for kind in empty)
+                self.error(_Bad(d.message, d.span, hints, d.fixes))
+            return
+        t = _field_type(cls, name)
+        item = t.sequence_item()
+        if item is not None and _Type.of(item).models():
+            items = []
+            for j, s in enumerate(stmts):
+                value = self._statement_value(s, _Type.of(item), path + (name, j))
+                if value is not None:
+                    items.append(value)
+            out[name] = items
+            self.spans[path + (name,)] = stmts[0].span
+            return
+        for extra in stmts[1:]:
+            self.error(_Bad(f"'{key}' is given twice", extra.key_span,
+                            (f"the first is on line {stmts[0].span.line}",)))
+        value = self._statement_value(stmts[0], t, path + (name,))
+        if value is not None:
+            out[name] = value
+
+    def _where(self, cls: type[MisModel]) -> str:
+        kind = cls.model_fields.get("kind")
+        if kind is not None and kind.default:
+            return str(kind.default)
+        representation = cls.model_fields.get("representation")
+        if representation is not None and get_args(representation.annotation):  # state keplerian
+            return f"state {get_args(representation.annotation)[0]}"
+        if isinstance(getattr(cls, "where", None), str):  # a plugin's parameters (interpreter/frontend/plugins.py)
+            return cls.where
+        name = cls.__name__.removesuffix("Decl")  # BodyDecl -> body, EphemerisSigma -> ephemeris_sigma
+        return re.sub(r"(?<!^)(?=[A-Z])", "_", name).lower()
+
+    def _note_unit(self, path: tuple, v: Any) -> None:
+        while isinstance(v, st.Neg):
+            v = v.operand
+        if isinstance(v, st.Quantity):
+            self.units[path] = v.unit
+
+    def _statement_value(self, s: st.Statement, t: _Type, path: tuple) -> Any:
+        self.spans[path] = s.span
+        self._current = path
+        if s.args:
+            self._note_unit(path, s.args[0])
+        try:
+            special = self._special(t, s.args, s.block)
+            if special is not _NOT_SPECIAL:
+                return special
+            models = t.models()
+            if models:
+                cls = self._choose(models, s)
+                return self.model(cls, list(s.args), [], s.block.statements if s.block else (), path, s.span)
+            if s.block is not None:
+                raise _Bad(f"'{s.key}' takes a value, not a block", s.block.span)
+            positional = [a for a in s.args if not isinstance(a, st.KeywordArg)]
+            if any(isinstance(a, st.KeywordArg) for a in s.args):
+                kw = next(a for a in s.args if isinstance(a, st.KeywordArg))
+                raise _Bad(f"'{kw.keyword}' does not apply to '{s.key}'", kw.keyword_span)
+            if not positional:
+                if t.base is bool:
+                    return True
+                raise _Bad(f"'{s.key}' needs a value", s.key_span)
+            if len(positional) > 1:
+                raise _Bad(f"'{s.key}' takes one value; for a list write [a, b, ...]", _span(positional[1]))
+            return self.value(positional[0], t)
+        except _Bad as bad:
+            self.error(bad, path)
+            return None
+
+    def _choose(self, models: list[type[MisModel]], s: st.Statement) -> type[MisModel]:
+        """The member of a discriminated union named by a statement's first argument."""
+        if len(models) == 1:
+            return models[0]
+        disc = _discriminator(models[0])
+        options: dict[str, type[MisModel]] = {}
+        for m in models:
+            choices = _literal_choices(m.model_fields[disc].annotation) or ()
+            for c in choices:
+                options[str(c)] = m
+        first = s.args[0] if s.args else None
+        if not isinstance(first, st.Name):
+            raise _Bad(f"'{s.key}' needs its {disc} first: one of {', '.join(options)}", _span(first) or s.key_span)
+        if first.name not in options:
+            raise unknown_as_bad(disc, first.name, list(options), first.span)
+        return options[first.name]
+
+    def _put(self, out: dict, cls: type[MisModel], name: str, args: list[st.Arg], path: tuple, span: Span | None) -> None:
+        p = path + (name,)
+        if span is not None:
+            self.spans[p] = span
+        self._note_unit(p, args[0] if args else None)
+        self._current = p
+        t = _field_type(cls, name)
+        try:
+            special = self._special(t, args, None)
+            out[name] = special if special is not _NOT_SPECIAL else self.value(args[0], t)
+        except _Bad as bad:
+            self.error(bad, p)
+
+    def _special(self, t: _Type, args: Sequence[st.Arg], block: st.Block | None) -> Any:
+        """Value types written in their own notations (times, epochs, profiles, covariances)."""
+        base = t.base
+        if not (isinstance(base, type) and issubclass(base, BaseModel)):
+            return _NOT_SPECIAL
+        pos = [a for a in args if not isinstance(a, st.KeywordArg)]
+        first = pos[0] if pos else None
+        if issubclass(base, TimeSpec):
+            if first is None:
+                raise _Bad("expected a time", None)
+            return time_spec(first, spans=self.spans, path=self._current)
+        if issubclass(base, Epoch):
+            if not isinstance(first, st.Epoch):
+                raise _Bad("expected an epoch such as 1973-06-10T12:15:00 UTC", _span(first))
+            return {"iso": first.text, "scale": first.scale or "UTC"}
+        if issubclass(base, Profile):
+            dim = _Type.of(base.model_fields["values"].annotation if not base.model_fields["values"].metadata
+                           else Annotated[(base.model_fields["values"].annotation, *base.model_fields["values"].metadata)]).dim
+            return _profile(args, dim or "ratio")
+        if issubclass(base, Covariance):
+            if block is not None and first is None:
+                return self._covariance_block(block)
+            return _covariance_call(first)
+        if issubclass(base, Condition):
+            return _condition(first)
+        return _NOT_SPECIAL
+
+    def _covariance_block(self, block: st.Block) -> dict[str, Any]:
+        got = {s.key: s for s in block.statements}
+        unknown = [k for k in got if k not in ("sigma_r", "sigma_v", "correlation")]
+        if unknown:
+            raise unknown_as_bad("key in covariance", unknown[0], ["sigma_r", "sigma_v", "correlation"], got[unknown[0]].key_span)
+        if "sigma_r" not in got or "sigma_v" not in got:
+            raise _Bad("a covariance block needs sigma_r and sigma_v", block.span)
+        sr = _quantity(got["sigma_r"].args[0], "length") if got["sigma_r"].args else 0.0
+        sv = _quantity(got["sigma_v"].args[0], "velocity") if got["sigma_v"].args else 0.0
+        out: dict[str, Any] = {"sigma": [sr] * 3 + [sv] * 3}
+        if "correlation" in got and got["correlation"].args:
+            rows = got["correlation"].args[0]
+            if not isinstance(rows, st.ListValue):
+                raise _Bad("correlation is a 6x6 list of lists", _span(rows))
+            out["correlation"] = [_vector(r, None, 6) for r in rows.items]
+        return out
+
+    def value(self, v: st.Arg, t: _Type) -> Any:
+        """One value, converted to what type `t` holds."""
+        base = t.base
+        special = self._special(t, [v], None)
+        if special is not _NOT_SPECIAL:
+            return special
+        fixed = t.fixed_tuple()
+        if fixed is not None:
+            return _vector(v, t.dim, len(fixed)) if _Type.of(fixed[0]).base is float else self._list(v, fixed[0])
+        item = t.sequence_item()
+        if item is not None:
+            it = _Type.of(item)
+            if t.dim is not None:
+                return _vector(v, t.dim, None)
+            if get_origin(it.base) is tuple:  # a matrix
+                if not isinstance(v, st.ListValue):
+                    raise _Bad(f"expected a list of lists, not {_describe(v)}", _span(v))
+                return [self.value(row, it) for row in v.items]
+            return self._list(v, item)
+        if t.dim is not None:
+            return _quantity(v, t.dim)
+        if base is float:
+            return _number(v)
+        if base is int:
+            x = _number(v)
+            if not float(x).is_integer():
+                raise _Bad(f"expected a whole number, not {x:g}", _span(v))
+            return int(x)
+        if base is bool:
+            if isinstance(v, st.Name) and v.name in ("true", "false", "yes", "no"):
+                return v.name in ("true", "yes")
+            raise _Bad("expected true or false", _span(v))
+        choices = _literal_choices(base)
+        if choices is not None:
+            text = v.name if isinstance(v, st.Name) else v.value if isinstance(v, st.String) else None
+            if isinstance(v, st.Number) and all(isinstance(c, int) for c in choices):
+                if v.value in choices:
+                    return int(v.value)
+                raise _Bad(f"expected one of {', '.join(map(str, choices))}", v.span)
+            if text is None:
+                raise _Bad(f"expected one of {', '.join(map(str, choices))}, not {_describe(v)}", _span(v))
+            if text not in choices:
+                raise unknown_as_bad("value", text, [str(c) for c in choices], _span(v))
+            return text
+        if base is str:
+            if isinstance(v, (st.Name, st.String)):
+                return v.name if isinstance(v, st.Name) else v.value
+            raise _Bad(f"expected a name, not {_describe(v)}", _span(v))
+        raise _Bad(f"cannot read {_describe(v)} here", _span(v))
+
+    def _list(self, v: st.Value, item: Any) -> list[Any]:
+        if not isinstance(v, st.ListValue):
+            return [self.value(v, _Type.of(item))]  # a single item stands for a list of one
+        return [self.value(x, _Type.of(item)) for x in v.items]
+
+
+_NOT_SPECIAL = object()

@@ -1,0 +1,89 @@
+"""The base of the scenario model: pydantic models in mis units, whose fields know their spans.
+
+Every model is strict about its keys (`extra="forbid"`) and frozen. Field metadata tells the
+text lowering (interpreter/frontend/lower.py) how a value is written in a .mis file:
+
+- `Dim("length")`: a quantity with a unit of that dimension, stored in km/s/kg/rad;
+- `Ref("station")`: a name that must resolve to a declared station (events, bodies, ...);
+- `Positional` (class var `positional`): the names of the fields that a statement's
+  positional arguments fill, in order (`engine main { ... }` fills `name`).
+
+The JSON form of a scenario is the model's dump: the same field names, values in mis units.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any, ClassVar, get_args
+
+from pydantic import BaseModel, ConfigDict, PrivateAttr
+
+from mis.grammar.diagnostics import Span
+
+
+@dataclass(frozen=True, slots=True)
+class Dim:
+    """The physical dimension of a quantity field (a key of interpreter.units.DIMENSIONS)."""
+
+    name: str
+
+
+@dataclass(frozen=True, slots=True)
+class Ref:
+    """A name that refers to a declaration or event of the given kind."""
+
+    kind: str  # 'station', 'sensor', 'star', 'spacecraft', 'event', 'body', 'engine', 'motor', 'world', 'probe'
+
+
+def ref_kind(annotation: Any) -> str | None:
+    """The kind of the first Ref in a field's annotation (through Annotated, unions and lists), or None."""
+    for m in getattr(annotation, "__metadata__", ()):
+        if isinstance(m, Ref):
+            return m.kind
+    for a in get_args(annotation):
+        found = ref_kind(a)
+        if found:
+            return found
+    return None
+
+
+@dataclass(frozen=True, slots=True)
+class Flag:
+    """A boolean written as a bare keyword statement (`solid`) or `name true|false`."""
+
+
+class MisModel(BaseModel):
+    """Base of every scenario-model node."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True, populate_by_name=True)
+
+    # fields filled, in order, by a statement's positional arguments
+    positional: ClassVar[tuple[str, ...]] = ()
+    # statements whose key is a plugin name of this kind are collected into this list field:
+    # {"measurements": "measurement"} lets `range goldstone {...}` appear in a schedule
+    plugin_lists: ClassVar[dict[str, str]] = {}
+
+    _span: Span | None = PrivateAttr(default=None)
+    _spans: dict[str, Span] = PrivateAttr(default_factory=dict)
+
+    def span_of(self, field: str | None = None) -> Span | None:
+        """The source span of the whole node, or of one of its fields (None for JSON input)."""
+        if field is None:
+            return self._span
+        return self._spans.get(field, self._span)
+
+
+def attach_spans(node: Any, path: tuple, table: dict[tuple, Span]) -> None:
+    """Give every model in a validated tree the spans recorded at its path during lowering."""
+    if isinstance(node, MisModel):
+        node._span = table.get(path)
+        for name in type(node).model_fields:
+            if path + (name,) in table:
+                node._spans[name] = table[path + (name,)]
+            attach_spans(getattr(node, name), path + (name,), table)
+    elif isinstance(node, (list, tuple)):
+        for i, item in enumerate(node):
+            attach_spans(item, path + (i,), table)
+    elif isinstance(node, dict):
+        for key, item in node.items():
+            attach_spans(item, path + (key,), table)

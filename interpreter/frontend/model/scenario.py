@@ -1,0 +1,710 @@
+"""The scenario model: declarations (what exists) and events (what happens).
+
+Each class documents its fields; the docs become hover text, completion details, the JSON
+Schema descriptions and the language reference. Values are in mis units (km, s, kg, rad).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Annotated, Any, ClassVar, Literal, Union
+
+from pydantic import Field, ValidationInfo, field_validator, model_validator
+
+from mis.interpreter.frontend import plugins
+from mis.interpreter.frontend.model.base import Dim, Flag, MisModel, Ref
+from mis.interpreter.frontend.model.types import (
+    C3,
+    GM,
+    Acceleration,
+    Angle,
+    AngularRate,
+    Area,
+    BodyName,
+    Covariance,
+    Duration,
+    EphemerisElements,
+    EphemerisSigma,
+    Epoch,
+    FlowProfile,
+    Force,
+    ForceProfile,
+    Frame,
+    Length,
+    Mass,
+    Ratio,
+    TimeSpec,
+    UncertainGM,
+    UncertainLength,
+    Vec3Acceleration,
+    Vec3AccelPSD,
+    Vec3Length,
+    Vec3Velocity,
+    Velocity,
+)
+from mis.stdlib.bodies import BODIES
+
+Name = Annotated[str, Field(pattern=r"^[A-Za-z_][A-Za-z0-9_]*$")]
+VehicleRef = Annotated[str, Ref("spacecraft")]
+# a spacecraft or a vehicle a `probe_release` creates: a main probe by its name, the miniprobes of
+# a `mini` declaration by that name (all three) or as NAME_1, NAME_2, NAME_3
+FlyingRef = Annotated[str, Ref("vehicle")]
+
+
+def _plugin(kind: str) -> Any:
+    """The field type for a plugin of `kind`: the union of its parameter models."""
+    found = plugins.union(kind)
+    return found if found is not None else NoPlugin
+
+
+class NoPlugin(MisModel):
+    """Stands for a plugin kind that has no implementations in this version."""
+
+    positional: ClassVar = ("plugin",)
+    plugin: str
+
+    @model_validator(mode="after")
+    def _refuse(self) -> NoPlugin:
+        raise ValueError(f"'{self.plugin}' is not available: this version of mis has no plugins of this kind yet")
+
+
+# ---- declarations --------------------------------------------------------------------------------
+
+PropagatorSpec = _plugin("propagator")
+EstimatorSpec = _plugin("estimator")
+
+
+class Mission(MisModel):
+    """The mission header: title, reference epoch T0, ephemeris and dynamics."""
+
+    positional: ClassVar = ("title",)
+    title: str = Field(description="The mission's title.")
+    epoch: Epoch = Field(description="T0, the reference epoch that `T0 + ...` times count from.")
+    ephemeris: Literal["de421"] = Field("de421", description="Planetary ephemeris (DE421, shipped with mis).")
+    propagator: PropagatorSpec = Field(  # type: ignore[valid-type]
+        default_factory=lambda: plugins.params_model("propagator", "nbody")(plugin="nbody"),
+        description="The propagator plugin and its parameters, e.g. `propagator nbody { bodies [Earth, Moon, Sun] }`.",
+    )
+    center: BodyName = Field("Earth", description="The central body of the output states.")
+    estimator: EstimatorSpec = Field(  # type: ignore[valid-type]
+        default_factory=lambda: plugins.params_model("estimator", "kalman")(plugin="kalman"),
+        description="The estimator of covariance and simulation modes, e.g. `estimator kalman`.")
+    mode: Literal["nominal", "covariance", "simulate", "montecarlo"] = Field(
+        "nominal", description="The default run mode (`mis run --mode` overrides it).")
+    max_duration: Duration = Field(
+        1000 * 86400.0, gt=0, description="The longest a run may go looking for a geometric event.")
+
+
+class BodyDecl(MisModel):
+    """Overrides of a body's constants (the defaults are DE421-consistent)."""
+
+    positional: ClassVar = ("name",)
+    name: BodyName = Field(description="The body.")
+    gm: GM | None = Field(None, gt=0, description="Gravitational parameter.")
+    radius: Length | None = Field(None, gt=0, description="Equatorial radius.")
+    soi_radius: Length | None = Field(None, gt=0, description="Sphere-of-influence radius.")
+    j2: float | None = Field(None, description="Unnormalised J2 zonal coefficient.")
+    gm_sigma: UncertainGM | None = Field(None, description="A-priori 1-sigma of the GM and its partition, "
+                                         "e.g. `gm_sigma 1e-3 km^3/s^2 consider`.")
+    ephemeris_sigma: EphemerisSigma | None = Field(
+        None, description="A-priori 1-sigma of the body's ephemeris elements about its primary and their "
+        "partition, e.g. `ephemeris_sigma consider { a 1 km; i 1 arcsec }` (STEAP target-body ephemeris).")
+
+    @field_validator("ephemeris_sigma")
+    @classmethod
+    def _has_primary(cls, v: EphemerisSigma | None, info: ValidationInfo) -> EphemerisSigma | None:
+        name = info.data.get("name")
+        if v is not None and name in BODIES and BODIES[name].parent is None:
+            raise ValueError(f"{name} orbits no primary: it has no ephemeris elements")
+        return v
+
+
+class Engine(MisModel):
+    """A liquid engine: specific impulse, and thrust and/or propellant flow profiles."""
+
+    positional: ClassVar = ("name",)
+    name: Name = Field(description="The engine's name.")
+    isp: Duration = Field(gt=0, description="Specific impulse.")
+    thrust: ForceProfile | None = Field(None, description="Thrust over burn time.")
+    flow: FlowProfile | None = Field(None, description="Propellant mass flow over burn time.")
+
+
+class Motor(MisModel):
+    """A solid motor: a fixed impulse, burnt whole."""
+
+    positional: ClassVar = ("name",)
+    name: Name = Field(description="The motor's name.")
+    solid: Annotated[bool, Flag()] = Field(True, description="A solid motor (burns all its propellant).")
+    delta_v: Velocity | None = Field(None, gt=0, description="The fixed velocity increment it gives.")
+    isp: Duration | None = Field(None, gt=0, description="Specific impulse.")
+    propellant: Mass | None = Field(None, gt=0, description="Propellant mass.")
+    burn_time: Duration | None = Field(None, gt=0, description="Burn duration.")
+    jettison: Mass | None = Field(None, ge=0, description="Mass dropped after the burn (the spent case).")
+
+
+class Probe(MisModel):
+    """A probe carried by the spacecraft and released by a `probe_release` event."""
+
+    positional: ClassVar = ("name",)
+    name: Name = Field(description="The probe's name; it becomes a vehicle when released.")
+    mass: Mass = Field(gt=0, description="The probe's mass.")
+    kind: Literal["main", "mini"] = Field("main", description="Main probe, or a spin-released miniprobe.")
+
+
+class Spacecraft(MisModel):
+    """A vehicle: its mass, propulsion and probes."""
+
+    positional: ClassVar = ("name",)
+    statement_keys: ClassVar = {"engine": "engines", "motor": "motors", "probe": "probes"}
+    name: Name = Field(description="The vehicle's name (used in `/state/<vehicle>`).")
+    mass: Mass = Field(gt=0, description="Initial wet mass.")
+    area: Area | None = Field(None, gt=0, description="Cross-section for solar radiation pressure.")
+    cr: float = Field(1.3, ge=0, le=2, description="Radiation-pressure coefficient.")
+    engines: list[Engine] = Field(default_factory=list, description="`engine NAME { ... }` statements.")
+    motors: list[Motor] = Field(default_factory=list, description="`motor NAME { ... }` statements.")
+    probes: list[Probe] = Field(default_factory=list, description="`probe NAME { ... }` statements.")
+
+
+class GmScale(MisModel):
+    positional: ClassVar = ("body", "factor")
+    body: BodyName
+    factor: float = Field(gt=0, description="Multiplier of the body's GM in this world.")
+
+
+class GmValue(MisModel):
+    positional: ClassVar = ("body", "value")
+    body: BodyName
+    value: GM = Field(gt=0, description="The body's GM in this world.")
+
+
+class EphemerisOffset(EphemerisElements):
+    """A body's ephemeris elements offset in the actual world (STEAP SIMUL "different ephemerides")."""
+
+    positional: ClassVar = ("body",)
+    body: BodyName
+
+    @field_validator("body")
+    @classmethod
+    def _has_primary(cls, v: str) -> str:
+        if v in BODIES and BODIES[v].parent is None:
+            raise ValueError(f"{v} orbits no primary: it has no ephemeris elements")
+        return v
+
+
+class UnmodeledAccel(MisModel):
+    """A constant acceleration over an interval (STEAP DYNOS: piecewise-constant)."""
+
+    positional: ClassVar = ("accel",)
+    accel: Vec3Acceleration = Field(description="Acceleration vector, ICRF.")
+    from_: TimeSpec | None = Field(None, alias="from", description="Start of the interval (default T0).")
+    until: TimeSpec | None = Field(None, description="End of the interval (default: the end of the run).")
+
+
+class ErrorSource(MisModel):
+    """One execution-error source: a 1-sigma (normal) or a half-width (uniform)."""
+
+    positional: ClassVar = ("sigma", "distribution")
+    sigma: float = Field(ge=0, description="1-sigma, or the half-width of a uniform error.")
+    distribution: Literal["normal", "uniform"] = Field("normal", description="The error's distribution.")
+
+
+class RatioError(ErrorSource):
+    sigma: Ratio = Field(ge=0, description="1-sigma (or half-width) as a fraction of |ΔV|, e.g. `1 %`.")
+
+
+class VelocityError(ErrorSource):
+    sigma: Velocity = Field(ge=0, description="1-sigma (or half-width), e.g. `0.05 m/s`.")
+
+
+class AngleError(ErrorSource):
+    sigma: Angle = Field(ge=0, description="1-sigma (or half-width), e.g. `0.5 deg`.")
+
+
+class ExecutionErrors(MisModel):
+    """Maneuver execution errors (STEAP QCOMP (7.18)-(7.23); MAESTRO's uniform resolution)."""
+
+    proportional: RatioError | None = Field(None, description="Along ΔV, proportional to |ΔV|.")
+    resolution: VelocityError | None = Field(None, description="Along ΔV, of fixed magnitude.")
+    pointing: AngleError | None = Field(None, description="Both pointing errors δα and δβ.")
+    pointing_alpha: AngleError | None = Field(None, description="Pointing error δα, in a plane parallel to the ecliptic.")
+    pointing_beta: AngleError | None = Field(None, description="Pointing error δβ, perpendicular to δα and ΔV.")
+
+
+class World(MisModel):
+    """The assumed (modelled) or actual (real) world: where they differ (STEAP ch. 6, 8)."""
+
+    positional: ClassVar = ("name",)
+    name: Literal["assumed", "actual"] = Field(description="`assumed` (the filter's) or `actual` (the truth).")
+    gm_scale: list[GmScale] = Field(default_factory=list, description="`gm_scale BODY FACTOR`.")
+    gm: list[GmValue] = Field(default_factory=list, description="`gm BODY VALUE`.")
+    unmodeled_accel: list[UnmodeledAccel] = Field(
+        default_factory=list, description="`unmodeled_accel [ax, ay, az] km/s^2 from T until T`.")
+    dynamic_noise: Vec3AccelPSD | None = Field(None, description="K1, K2, K3 of STEAP (5.23).")
+    initial_covariance: Covariance | None = Field(None, description="Injection error statistics of this world.")
+    execution: ExecutionErrors | None = Field(None, description="Execution errors of this world.")
+    noise_scale: float = Field(1.0, gt=0, description="Every measurement's 1-sigma noise in this world: the "
+                               "assumed one times this factor (actual world only).")
+    ephemeris_offset: list[EphemerisOffset] = Field(
+        default_factory=list, description="`ephemeris_offset BODY { a 0.5 km; i 2 arcsec }`: the body's "
+        "ephemeris elements in this world (actual only) offset from the assumed ones.")
+
+    @model_validator(mode="after")
+    def _offsets_are_actual(self) -> World:
+        if self.ephemeris_offset and self.name != "actual":
+            raise ValueError("ephemeris_offset belongs to `world actual` (the assumed ephemeris is DE421)")
+        if self.noise_scale != 1.0 and self.name != "actual":
+            raise ValueError("noise_scale belongs to `world actual` (the assumed noise is each measurement's "
+                             "sigma)")
+        return self
+
+
+class Station(MisModel):
+    """A ground station (geodetic, WGS-84), or the idealised station at the body's centre."""
+
+    positional: ClassVar = ("name",)
+    name: Name = Field(description="The station's name.")
+    lat: Angle = Field(0.0, ge=-math.pi / 2, le=math.pi / 2, description="Geodetic latitude.")
+    lon: Angle = Field(0.0, description="East longitude.")
+    alt: Length = Field(0.0, description="Altitude above the ellipsoid.")
+    min_elevation: Angle = Field(0.0, ge=-math.pi / 2, le=math.pi / 2, description="Elevation mask.")
+    geocentric: Annotated[bool, Flag()] = Field(False, description="An idealised station at the body's centre.")
+    location_sigma: UncertainLength | None = Field(
+        None, description="A-priori 1-sigma of the station's position (each of north, east, up) and its "
+        "partition, e.g. `location_sigma 10 m consider`.")
+    body: BodyName = Field("Earth", description="The body the station is on.")
+
+
+class Sensor(MisModel):
+    """An onboard sensor (optical measurements of TN D-6461 and STEAP)."""
+
+    positional: ClassVar = ("name",)
+    name: Name = Field(description="The sensor's name.")
+    vehicle: VehicleRef | None = Field(None, description="The vehicle carrying it (default: the only one).")
+
+
+class Star(MisModel):
+    """A reference star for angle measurements."""
+
+    positional: ClassVar = ("name",)
+    name: Name = Field(description="The star's name.")
+    ra: Angle = Field(description="Right ascension, ICRF.")
+    dec: Angle = Field(ge=-math.pi / 2, le=math.pi / 2, description="Declination, ICRF.")
+
+
+class Window(MisModel):
+    """When a schedule measures: from `start` to `stop` every `step`, or at listed times."""
+
+    start: TimeSpec | None = None
+    stop: TimeSpec | None = None
+    step: Duration | None = Field(None, gt=0)
+    times: list[TimeSpec] | None = None
+
+    @model_validator(mode="after")
+    def _one_form(self) -> Window:
+        cadence = self.start is not None and self.stop is not None and self.step is not None
+        if cadence == (self.times is not None):
+            raise ValueError("a window is either `from T to T every DT` or `at [T, ...]`")
+        return self
+
+
+MeasurementSpec = _plugin("measurement")
+
+
+class Schedule(MisModel):
+    """A measurement schedule: `measure NAME from T to T every DT { TYPE STATION {..} ... }`."""
+
+    positional: ClassVar = ("name",)
+    plugin_lists: ClassVar = {"measurements": "measurement"}
+    name: Name
+    window: Window
+    vehicle: FlyingRef | None = Field(
+        None, description="The vehicle measured (default: the only spacecraft): a spacecraft, or a released "
+        "probe (a main probe's name; a `mini` probe's name for all three miniprobes, or NAME_1..NAME_3), "
+        "measured along the probe's flight from its release to its stop (covariance mode).")
+    measurements: list[MeasurementSpec] = Field(  # type: ignore[valid-type]
+        default_factory=list, description="The measurement types, each with its station or sensor.")
+
+
+class Criterion(MisModel):
+    """A success criterion of a Monte Carlo run: a quantity of each sample's results (a dotted path in
+    summary.json's form, e.g. `final.elements.rp_km` or `events.loi_execute.dv_m_s`) within bounds,
+    in the units its name carries."""
+
+    positional: ClassVar = ("name",)
+    name: Name = Field(description="The criterion's name.")
+    path: str = Field(description="The quantity: a dotted path into a sample's results.")
+    min: float | None = Field(None, description="Lower bound (the path's units).")
+    max: float | None = Field(None, description="Upper bound (the path's units).")
+
+
+class MonteCarlo(MisModel):
+    """Monte Carlo settings."""
+
+    statement_keys: ClassVar = {"criterion": "criteria"}
+    samples: int = Field(100, gt=0, description="Number of samples.")
+    seed: int = Field(0, ge=0, description="Seed; sample k is reproducible from (seed, k).")
+    workers: int | None = Field(None, gt=0, description="Local worker processes (default: all cores).")
+    criteria: list[Criterion] = Field(default_factory=list, description="`criterion NAME { path ...; min; max }`.")
+
+
+class Output(MisModel):
+    """Output settings."""
+
+    state_step: Duration = Field(600.0, gt=0, description="Largest interval between state records.")
+
+
+# ---- events --------------------------------------------------------------------------------------
+
+
+class EventBase(MisModel):
+    name: Name = Field(description="The event's name (default: its kind).")
+    time: TimeSpec | None = Field(None, description="When it happens (`at ...` or `after ...`).")
+    vehicle: VehicleRef | None = Field(None, description="The vehicle it acts on (default: the only one).")
+
+    @model_validator(mode="after")
+    def _timed(self) -> EventBase:
+        if self.time is None and getattr(self, "kind", None) != "initial":
+            raise ValueError(f"{getattr(self, 'kind', 'an event')} '{self.name}' needs a time: `at TIME` or `after TIME`")
+        return self
+
+
+class Target(MisModel):
+    """Target conditions at a body (STEAP TAROPT codes, MAESTRO constraints)."""
+
+    positional: ClassVar = ("body",)
+    body: BodyName
+    r_ca: Length | None = Field(None, gt=0, description="Radius of closest approach.")
+    inclination: Angle | None = Field(None, description="Inclination to the body's equator at arrival.")
+    b_dot_t: Length | None = Field(None, description="B·T.")
+    b_dot_r: Length | None = Field(None, description="B·R.")
+    t_ca: TimeSpec | None = Field(None, description="Time of closest approach.")
+    c3: C3 | None = Field(None, description="Arrival C3 (twice the orbital energy).")
+    evaluate_at: Literal["closest_approach", "soi"] = Field(
+        "closest_approach", description="Where the targets are evaluated: at the integrated closest "
+        "approach, or at SOI entry by conic formulae (STEAP TAROPT's rule without a t_CA target).")
+
+
+class CartesianState(MisModel):
+    positional: ClassVar = ("representation", "frame", "center")
+    representation: Literal["cartesian"]
+    frame: Frame = Field("ICRF", description="Axes of r and v.")
+    center: BodyName = Field("Earth", description="Origin of r and v.")
+    r: Vec3Length = Field(description="Position.")
+    v: Vec3Velocity = Field(description="Velocity.")
+
+
+class KeplerianState(MisModel):
+    positional: ClassVar = ("representation", "frame", "center")
+    representation: Literal["keplerian"]
+    frame: Frame = "ICRF"
+    center: BodyName = "Earth"
+    a: Length = Field(description="Semi-major axis (negative for a hyperbola).")
+    e: float = Field(ge=0, description="Eccentricity.")
+    i: Angle = Field(ge=0, le=math.pi, description="Inclination.")
+    raan: Angle = Field(0.0, description="Right ascension of the ascending node.")
+    argp: Angle = Field(0.0, description="Argument of periapsis.")
+    nu: Angle = Field(0.0, description="True anomaly.")
+
+    @model_validator(mode="after")
+    def _conic(self) -> KeplerianState:
+        if self.e == 1.0:
+            raise ValueError("a parabola has no semi-major axis; give a slightly different e")
+        if (self.e < 1) != (self.a > 0):
+            raise ValueError("a must be positive for e < 1 and negative for e > 1")
+        return self
+
+
+class InjectionState(MisModel):
+    """Injection conditions (STEAP CONVRT): radius, direction, speed, flight-path angle, azimuth."""
+
+    positional: ClassVar = ("representation", "frame", "center")
+    representation: Literal["injection"]
+    frame: Frame = "ICRF"
+    center: BodyName = "Earth"
+    r: Length = Field(gt=0, description="Radius.")
+    ra: Angle = Field(description="Right ascension of the position.")
+    dec: Angle = Field(ge=-math.pi / 2, le=math.pi / 2, description="Declination of the position.")
+    v: Velocity = Field(gt=0, description="Speed.")
+    fpa: Angle = Field(0.0, ge=-math.pi / 2, le=math.pi / 2, description="Flight-path angle from the local horizontal.")
+    azimuth: Angle = Field(description="Velocity azimuth from north toward east.")
+
+
+class LunarZeroIterateState(MisModel):
+    """The injection state found from a launch site and parking orbit (STEAP LUNTAR, patched conics),
+    refined in the mission's propagator to meet the lunar targets at closest approach (MULTAR).
+    The injection epoch is part of the solution: the initial event happens then, not at its `at`."""
+
+    positional: ClassVar = ("representation",)
+    representation: Literal["lunar_zero_iterate"]
+    site_lat: Angle = Field(ge=-math.pi / 2, le=math.pi / 2, description="Launch-site geocentric latitude.")
+    site_lon: Angle = Field(description="Launch-site east longitude.")
+    azimuth: Angle = Field(description="Launch azimuth from north toward east.")
+    parking_radius: Length = Field(gt=0, description="Radius of the circular parking orbit (the perigee of the "
+                                   "transfer).")
+    target: Target = Field(description="The lunar targets: `t_ca`, `r_ca`, `inclination` (to the lunar "
+                           "equator) and `c3` (Moon-relative).")
+    short_coast: Annotated[bool, Flag()] = Field(True, description="STEAP's short-coast branch (LUNCON).")
+    refine: Annotated[bool, Flag()] = Field(True, description="Refine the patched-conic state in the "
+                                            "mission's propagator.")
+
+
+class OpmState(MisModel):
+    """The state vector of a CCSDS Orbit Parameter Message (OPM, CCSDS 502.0-B-3, KVN), and its
+    covariance when the event gives none. The file is read when the scenario is checked or loaded
+    (interpreter/frontend/opm_state.py): the model that is run holds it as a `cartesian` state."""
+
+    positional: ClassVar = ("representation", "file")
+    representation: Literal["opm"]
+    file: str = Field(min_length=1, description="The OPM file, relative to the scenario's folder.")
+
+
+StateSpec = Annotated[Union[CartesianState, KeplerianState, InjectionState, LunarZeroIterateState, OpmState],
+                      Field(discriminator="representation")]
+
+
+class InitialEvent(EventBase):
+    """The initial state of a vehicle (injection), with its covariance."""
+
+    kind: Literal["initial"] = "initial"
+    state: StateSpec = Field(description="`state cartesian|keplerian|injection FRAME CENTER { ... }`, "
+                             "`state lunar_zero_iterate { ... }` or `state opm \"FILE\"`.")
+    covariance: Covariance | None = Field(None, description="Initial (assumed) state covariance.")
+    mass: Mass | None = Field(None, gt=0, description="Mass at this event (default: the spacecraft's).")
+
+
+class Pulse(MisModel):
+    """STEAP's pulsing engine (PREPUL): thrust, pulse duration and spacing."""
+
+    thrust: Force = Field(gt=0, description="Thrust of one pulse.")
+    duration: Duration = Field(gt=0, description="Duration of one pulse.")
+    spacing: Duration = Field(gt=0, description="Time between pulse starts.")
+
+
+class ManeuverEvent(EventBase):
+    """An executed maneuver with a given ΔV (STEAP 'execute only / external ΔV')."""
+
+    kind: Literal["maneuver"] = "maneuver"
+    dv: Vec3Velocity = Field(description="The velocity increment.")
+    frame: Literal["ICRF", "VNC", "RTN"] = Field(
+        "ICRF", description="Axes of dv: ICRF; VNC (velocity, normal, co-normal) or RTN (radial, "
+        "transverse, normal) about the vehicle's current central body.")
+    model: Literal["impulsive", "finite", "finite_equivalent", "pulse_train"] = Field(
+        "impulsive", description="impulsive (STEAP (4.59)); finite: a burn from this epoch along the fixed "
+        "inertial direction of dv with the engine's thrust and flow, as long as the ideal |dv| needs (mass "
+        "depletion integrated); finite_equivalent: the finite burn that reaches the impulsive trajectory's "
+        "state, found by targeting; pulse_train: STEAP's pulses centred on this epoch (4.60)-(4.70).")
+    engine: Annotated[str, Ref("engine")] | None = Field(None, description="The engine (fuel accounting).")
+    pulse: Pulse | None = Field(None, description="The pulses of model pulse_train.")
+
+
+class Condition(MisModel):
+    """A policy condition such as `skip_if dv < 1 m/s`."""
+
+    quantity: Literal["dv", "miss"]
+    op: Literal["<", "<=", ">", ">="]
+    value: float
+
+
+class Aimpoint(MisModel):
+    """Biased-aimpoint guidance (planetary quarantine; STEAP (7.62)-(7.78), BIAIM): `biased` moves
+    the aim point in the impact plane until the probability of impact is at most
+    `impact_probability`; `unbiased` removes a bias imparted earlier (the last midcourse)."""
+
+    positional: ClassVar = ("kind",)
+    kind: Literal["biased", "unbiased"]
+    impact_probability: float | None = Field(None, gt=0, lt=1, description="P_I, the largest "
+                                             "probability of impact (biased).")
+
+
+class MidcourseEvent(EventBase):
+    """A midcourse correction: a guidance law toward targets, with execution errors and a policy."""
+
+    kind: Literal["midcourse"] = "midcourse"
+    law: _plugin("law") = Field(description="The guidance law and its parameters.")  # type: ignore[valid-type]
+    target: Target = Field(description="The target conditions.")
+    execution: ExecutionErrors | None = Field(None, description="Execution errors (assumed).")
+    skip_if: Condition | None = Field(None, description="Skip the correction when this holds.")
+    cap: Velocity | None = Field(None, gt=0, description="Largest ΔV executed.")
+    compute_only: Annotated[bool, Flag()] = Field(False, description="Compute and report, do not execute.")
+    engine: Annotated[str, Ref("engine")] | None = Field(None, description="The engine (fuel, burn time).")
+    pole: Literal["ecliptic", "equator"] = Field("ecliptic", description="B-plane reference pole.")
+    execute: TimeSpec | None = Field(None, description="Compute now, execute then: a later time or a "
+                                     "geometric event (STEAP KMXQ 4).")
+    aimpoint: Aimpoint | None = Field(None, description="Biased-aimpoint guidance (linear laws, "
+                                      "covariance and simulate modes).")
+
+    @model_validator(mode="after")
+    def _aimpoint_needs_a_linear_law(self) -> MidcourseEvent:
+        if self.aimpoint is not None and self.law.plugin not in ("fta", "b_plane_2", "b_plane_3"):
+            raise ValueError(f"an aimpoint needs a linear law (fta, b_plane_2, b_plane_3), not {self.law.plugin}")
+        return self
+
+
+class TargetingEvent(EventBase):
+    """Nonlinear targeting (NOMNAL): the ΔV at this point that meets the targets."""
+
+    kind: Literal["targeting"] = "targeting"
+    target: Target = Field(description="The target conditions (STEAP target codes).")
+    controls: Literal["cartesian", "spherical", "injection_time"] = Field(
+        "cartesian", description="Cartesian ΔV, spherical ΔV (speed, in-plane and out-of-plane turns; "
+        "STEAP (4.41)), or Cartesian ΔV plus the injection time (MULTAR; only right after the initial state).")
+    method: Literal["newton", "descent"] = Field("newton", description="Newton-Raphson, or steepest descent "
+                                                  "/ conjugate gradient (DESENT).")
+    max_iterations: int = Field(20, gt=0, description="Iteration limit (STEAP NITS).")
+    dv_max: Velocity | None = Field(None, gt=0, description="Largest step (STEAP DVMAX).")
+    pole: Literal["ecliptic", "equator"] = Field("ecliptic", description="B-plane reference pole.")
+    compute_only: Annotated[bool, Flag()] = Field(False, description="Compute and report, do not execute.")
+    engine: Annotated[str, Ref("engine")] | None = Field(None, description="The engine (fuel accounting).")
+
+
+class OrbitTarget(MisModel):
+    """A desired orbit about a body."""
+
+    positional: ClassVar = ("shape",)
+    shape: Literal["circular", "elliptic"] = "elliptic"
+    center: BodyName = "Moon"
+    radius: Length | None = Field(None, gt=0)
+    a: Length | None = None
+    e: float | None = Field(None, ge=0)
+    inclination: Angle | None = None
+    raan: Angle | None = None
+    argp: Angle | None = None
+
+
+class InsertionEvent(EventBase):
+    """Orbit insertion: a decision that schedules its execution (STEAP INSERS, MAESTRO retro)."""
+
+    kind: Literal["insertion"] = "insertion"
+    motor: Annotated[str, Ref("motor")] | None = None
+    engine: Annotated[str, Ref("engine")] | None = None
+    strategy: Literal["anti_velocity", "out_of_plane", "in_plane", "optimized", "coplanar", "nonplanar"] = "anti_velocity"
+    orbit: OrbitTarget | None = None
+
+
+class TrimEvent(EventBase):
+    """Orbit trim maneuvers toward a desired orbit."""
+
+    kind: Literal["trim"] = "trim"
+    orbit: OrbitTarget
+    method: Literal["hohmann_plane_change", "sun", "targeted"] = "hohmann_plane_change"
+    engine: Annotated[str, Ref("engine")] | None = None
+
+
+class ProbeReleaseEvent(EventBase):
+    """Release of a probe (STEAP PROBE, MPPROP, TPRTRG): a main probe propagated to its stop with its
+    own states, or three spin-released miniprobes targeted to their entry sites (MINIQ, GAUSLS)."""
+
+    kind: Literal["probe_release"] = "probe_release"
+    probe: Annotated[str, Ref("probe")] = Field(description="The probe released (declared on the spacecraft).")
+    dv: Vec3Velocity | None = Field(None, description="Separation ΔV of a main probe, ICRF.")
+    stop: TimeSpec | None = Field(None, description="Where a main probe's propagation stops (default "
+                                  "impact on `body`, or the entry sphere).")
+    body: BodyName | None = Field(None, description="The target body (default: the central body at release).")
+    entry_radius: Length | None = Field(None, gt=0, description="Radius of the entry sphere (default the body's "
+                                        "radius).")
+    spin_rate: AngularRate | None = Field(None, gt=0, description="Miniprobes: the bus spin rate ω.")
+    boom: Length | None = Field(None, gt=0, description="Miniprobes: the release arm ℓ (ΔV = ω ℓ).")
+    sites: tuple[Annotated[tuple[float, float], Dim("angle")], ...] | None = Field(
+        None, description="Miniprobes: three entry sites [declination, right ascension] in the body's "
+        "equatorial frame: `sites [[10, 30] deg, [-5, 60] deg, [0, 90] deg]`.")
+    separation_sigma: Velocity | None = Field(
+        None, ge=0, description="1-sigma error of the separation velocity, each ICRF axis (covariance mode: "
+        "added to the velocity block of the probe's knowledge and control covariance at release).")
+
+
+class PredictEvent(EventBase):
+    """A prediction: propagate without data to `to` (default: this event) and report there."""
+
+    kind: Literal["predict"] = "predict"
+    to: TimeSpec | None = Field(None, description="The prediction epoch: a time or a geometric event "
+                                "(default: this event's epoch).")
+    body: BodyName | None = Field(None, description="The body of the B-plane and elements (default: the "
+                                  "central body at the prediction epoch).")
+    pole: Literal["ecliptic", "equator"] = Field(
+        "ecliptic", description="B-plane reference pole: the J2000 ecliptic (STEAP) or the body's equator.")
+
+
+class EigenEvent(EventBase):
+    """Principal axes of the position and velocity covariance."""
+
+    kind: Literal["eigen"] = "eigen"
+    sigma: Literal[1, 3] = 1
+
+
+class QuasiLinearEvent(EventBase):
+    """Re-centre the most recent nominal on the estimate (SIMUL Q-L event, (6.14))."""
+
+    kind: Literal["quasi_linear"] = "quasi_linear"
+
+
+class TerminateEvent(EventBase):
+    """The end of the run."""
+
+    kind: Literal["terminate"] = "terminate"
+
+
+Event = Annotated[
+    Union[
+        InitialEvent, ManeuverEvent, MidcourseEvent, TargetingEvent, InsertionEvent, TrimEvent,
+        ProbeReleaseEvent, PredictEvent, EigenEvent, QuasiLinearEvent, TerminateEvent,
+    ],
+    Field(discriminator="kind"),
+]
+
+EVENT_CLASSES: dict[str, type[EventBase]] = {
+    c.model_fields["kind"].default: c
+    for c in (InitialEvent, ManeuverEvent, MidcourseEvent, TargetingEvent, InsertionEvent, TrimEvent,
+              ProbeReleaseEvent, PredictEvent, EigenEvent, QuasiLinearEvent, TerminateEvent)
+}
+
+
+class Scenario(MisModel):
+    """A whole .mis scenario."""
+
+    mission: Mission
+    bodies: list[BodyDecl] = Field(default_factory=list)
+    spacecraft: list[Spacecraft] = Field(default_factory=list)
+    worlds: list[World] = Field(default_factory=list)
+    stations: list[Station] = Field(default_factory=list)
+    sensors: list[Sensor] = Field(default_factory=list)
+    stars: list[Star] = Field(default_factory=list)
+    schedules: list[Schedule] = Field(default_factory=list)
+    events: list[Event] = Field(default_factory=list)
+    montecarlo: MonteCarlo | None = None
+    output: Output = Field(default_factory=Output)
+
+    def event(self, name: str) -> EventBase | None:
+        return next((e for e in self.events if e.name == name), None)
+
+    def vehicle(self, name: str | None = None) -> Spacecraft | None:
+        if name is None:
+            return self.spacecraft[0] if len(self.spacecraft) == 1 else None
+        return next((s for s in self.spacecraft if s.name == name), None)
+
+    def probe_vehicles(self) -> dict[str, tuple[str, tuple[str, ...]]]:
+        """The names a schedule may give to the vehicles `probe_release` creates: name -> (the probe
+        declared, the released vehicles it stands for). A main probe is its own name; a `mini`
+        declaration's name stands for its three miniprobes NAME_1..NAME_3, each also by its own name."""
+        out: dict[str, tuple[str, tuple[str, ...]]] = {}
+        for p in (p for sc in self.spacecraft for p in sc.probes):
+            if p.kind == "main":
+                out[p.name] = (p.name, (p.name,))
+            else:
+                labels = tuple(f"{p.name}_{k}" for k in (1, 2, 3))
+                out[p.name] = (p.name, labels)
+                out.update({label: (p.name, (label,)) for label in labels})
+        return out
+
+
+# declaration keyword -> (Scenario field, model class, many?)
+DECLARATIONS: dict[str, tuple[str, type[MisModel], bool]] = {
+    "mission": ("mission", Mission, False),
+    "body": ("bodies", BodyDecl, True),
+    "spacecraft": ("spacecraft", Spacecraft, True),
+    "world": ("worlds", World, True),
+    "station": ("stations", Station, True),
+    "sensor": ("sensors", Sensor, True),
+    "star": ("stars", Star, True),
+    "montecarlo": ("montecarlo", MonteCarlo, False),
+    "output": ("output", Output, False),
+}

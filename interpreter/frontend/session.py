@@ -1,0 +1,75 @@
+"""From a file to checked diagnostics or a finished run: the pipeline the CLI, the tests and
+the language server share (text -> syntax -> model -> event graph -> runner -> recorders)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from mis.grammar.diagnostics import Diagnostic, Source, has_errors
+from mis.interpreter.frontend.graph import EventGraph, build
+from mis.interpreter.frontend.load import Loaded, load_json, load_text
+from mis.interpreter.frontend.opm_state import folder_of, resolve
+
+
+@dataclass
+class Checked:
+    """A loaded scenario with every diagnostic of the file: syntax, model, names, graph."""
+
+    source: Source
+    loaded: Loaded
+    graph: EventGraph | None = None
+    diagnostics: list[Diagnostic] = field(default_factory=list)
+
+    @property
+    def ok(self) -> bool:
+        return self.loaded.scenario is not None and not has_errors(self.diagnostics)
+
+
+def read_source(path: Path) -> tuple[Source | None, list[Diagnostic]]:
+    """The text of a scenario file, or a diagnostic saying why it cannot be read."""
+    try:
+        raw = path.read_bytes()
+    except FileNotFoundError:
+        return None, [Diagnostic(f"no such file: {path}", code="io")]
+    except IsADirectoryError:
+        return None, [Diagnostic(f"{path} is a directory; give a .mis file", code="io")]
+    except OSError as e:
+        return None, [Diagnostic(f"cannot read {path}: {e.strerror}", code="io")]
+    if b"\x00" in raw:
+        return None, [Diagnostic(f"{path} is a binary file, not a .mis scenario", code="binary")]
+    try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError as e:
+        return None, [Diagnostic(f"{path} is not UTF-8 text (byte {e.start})", code="encoding")]
+    return Source(text, str(path)), []
+
+
+def check_text(text: str, path: str = "<input>", json_form: bool = False) -> Checked:
+    """The diagnostics of a scenario's text; `path` is its file, whose folder the files the
+    scenario names (`state opm "x.opm"`) are relative to (for `<input>`: the current directory)."""
+    source = Source(text, path)
+    return finish(source, load_json(text) if json_form else load_text(text))
+
+
+def finish(source: Source, loaded: Loaded) -> Checked:
+    """The steps after loading: the files the scenario names are read (interpreter/frontend/opm_state.py),
+    then the event graph is built."""
+    diags = list(loaded.diagnostics)
+    graph = None
+    if loaded.scenario is not None:
+        scenario, found = resolve(loaded.scenario, folder_of(source.path))
+        if found or scenario is not loaded.scenario:
+            loaded = Loaded(scenario, [*loaded.diagnostics, *found], loaded.document)
+            diags.extend(found)
+        graph = build(scenario, scenario.mission.epoch.et)
+        diags.extend(graph.diagnostics)
+    diags.sort(key=lambda d: (d.span.line, d.span.column) if d.span else (0, 0))
+    return Checked(source, loaded, graph, diags)
+
+
+def check_file(path: Path) -> Checked:
+    source, diags = read_source(path)
+    if source is None:
+        return Checked(Source("", str(path)), Loaded(None, diags), None, diags)
+    return check_text(source.text, str(path), json_form=path.suffix == ".json")

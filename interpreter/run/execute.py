@@ -1,0 +1,151 @@
+"""Run a checked scenario: build the environment, the propagator and the recorders, walk the
+graph. Imports the numeric core (numpy, scipy), so the language server never imports it."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from mis.interpreter.run.context import Failure, RunContext, Vehicle
+from mis.interpreter.navigation.generalized import ActualLayer
+from mis.interpreter.frontend.graph import EventGraph, build
+from mis.interpreter.run.handlers.zero_iterate import solve_initial_states
+from mis.interpreter.frontend.model.scenario import Scenario
+from mis.interpreter.navigation.covariance import CovarianceLayer
+from mis.interpreter.output.mcap_recorder import McapRecorder
+from mis.interpreter.output.summary import SummaryRecorder
+from mis.interpreter.run.runner import Recorder, Runner, RunResult
+from mis.interpreter.navigation.simulation import SampleLayer, actual_environment, actual_world
+from mis.stdlib import catalog
+from mis.stdlib.environment import Environment
+from mis.stdlib.ephemeris import Ephemeris
+
+
+def environment(s: Scenario) -> Environment:
+    """The assumed world's environment: DE421 and the scenario's body constants."""
+    return Environment(
+        Ephemeris(),
+        gm_values={b.name: b.gm for b in s.bodies if b.gm is not None},
+        radii={b.name: b.radius for b in s.bodies if b.radius is not None},
+        soi_radii={b.name: b.soi_radius for b in s.bodies if b.soi_radius is not None},
+    )
+
+
+def make_propagator_for(s: Scenario):
+    """(environment, center=None) -> the mission's propagator plugin, built for that world/centre."""
+    spec = catalog.spec("propagator", s.mission.propagator.plugin)
+
+    def make_propagator(e: Environment, center: str | None = None):
+        params = s.mission.propagator
+        if center is not None and center != params.center:
+            params = params.model_copy(update={"center": center})
+        return catalog.load(spec)(params, e)
+
+    return make_propagator
+
+
+WINDOW_MARGIN = 86400.0  # s, either side of the reach
+
+
+def reach(s: Scenario, graph: EventGraph, start: float) -> tuple[float, float]:
+    """The span a run can reach, for the ephemeris refits of its shifted environments: from the
+    earliest known epoch to the latest known one or the last stop the runner may look for a
+    geometric event at (start + max_duration), plus the max_duration a handler (a midcourse's
+    targeting, a prediction, a probe release) may propagate on from a stop; a day's margin."""
+    known = [start, graph.t0, *(n.et for n in graph.nodes.values() if n.et is not None)]
+    d = s.mission.max_duration
+    return min(known) - WINDOW_MARGIN, max(*known, start + d) + d + WINDOW_MARGIN
+
+
+def run(s: Scenario, mode: str, out: Path | None, recorders: list[Recorder] | None = None, *,
+        seed: int = 0, index: int = 0, solved: dict | None = None) -> RunResult:
+    """Run a scenario in `mode`; with `out`, write out/run.mcap and out/summary.json. A simulation
+    draws its random numbers from numpy.random.default_rng([seed, index]). `solved`: the initial
+    states already solved (a Monte Carlo worker solves them once)."""
+    env = environment(s)
+    make_propagator = make_propagator_for(s)
+    propagator = make_propagator(env)
+    sc = s.vehicle()
+    t0 = s.mission.epoch.et
+    vehicle = Vehicle(sc.name if sc else "spacecraft", t0, None, sc.mass if sc else None)
+    recs = list(recorders or [])
+    if out is not None:
+        out.mkdir(parents=True, exist_ok=True)
+        recs += [McapRecorder(out / "run.mcap", s.mission.center, env=env),
+                 SummaryRecorder(out / "summary.json")]
+    if solved is None:
+        try:
+            solved = solve_initial_states(s, env, propagator)
+        except Failure as e:
+            return failed_before_start(s, mode, e, recs)
+    graph = build(s, t0, {name: v.et for name, v in solved.items()})
+    start = min((n.et for n in graph.nodes.values() if n.kind == "initial" and n.et is not None), default=t0)
+    env.window = reach(s, graph, start)  # a shifted ephemeris is refit there only
+    ctx = RunContext(s, mode, env, propagator, vehicle, start, s.mission.center, graph=graph,
+                     make_propagator=make_propagator, solved=solved)
+    if mode in ("covariance", "simulate"):
+        ctx.nav = CovarianceLayer(s, graph, env, make_propagator)
+    if mode == "covariance" and actual_world(s) is not None:  # generalized covariance (STEAP ch. 8)
+        try:
+            ctx.nav.actual = ActualLayer(ctx.nav, s, env)
+        except Failure as e:
+            return failed_before_start(s, mode, e, recs)
+    if mode == "simulate":
+        ctx.seed, ctx.sample_index = seed, index
+        actual_env = actual_environment(s, env)
+        ctx.sample = SampleLayer(ctx.nav, np.random.default_rng([seed, index]), make_propagator(actual_env),
+                                 actual_world(s), make_propagator=make_propagator, actual_env=actual_env)
+    return Runner(ctx, graph, recs).run()
+
+
+def run_montecarlo(s: Scenario, out: Path, *, samples: int, seed: int, workers: int | None = None,
+                   scheduler: str | None = None, resume: bool = False,
+                   recorders: list[Recorder] | None = None) -> RunResult:
+    """Monte Carlo mode: `samples` simulated samples (streamed to OUT/samples.duckdb), covariance
+    mode's predictions when there is an initial covariance, and the nominal run (its trajectory in
+    run.mcap and its events in summary.json) carrying the `montecarlo` block of statistics."""
+    from mis.interpreter.montecarlo import statistics
+    from mis.interpreter.montecarlo.sample import montecarlo
+
+    out.mkdir(parents=True, exist_ok=True)
+    mc = montecarlo(s, seed, samples, out, workers=workers, scheduler=scheduler, resume=resume)
+    has_covariance = any(e.kind == "initial" and e.covariance is not None for e in s.events)
+    predicted = run(s, "covariance", None) if has_covariance else None
+    criteria = [statistics.Criterion(c.path, c.min, c.max, c.name)
+                for c in (s.montecarlo.criteria if s.montecarlo else [])]
+    cov = {"events": predicted.events} if predicted is not None and predicted.status == "ok" else None
+    block = statistics.montecarlo_summary(mc.results, seed, criteria, covariance_summary=cov)
+    block.update(store=str(mc.store), elapsed_s=mc.elapsed_s, samples_per_s=mc.rate, workers=workers,
+                 scheduler=scheduler, reused=mc.reused)
+    recs = [*(recorders or []), _MonteCarloBlock(block),
+            McapRecorder(out / "run.mcap", s.mission.center, env=environment(s)), SummaryRecorder(out / "summary.json")]
+    result = run(s, "nominal", None, recs)
+    result.mode = "montecarlo"
+    return result
+
+
+class _MonteCarloBlock:
+    """Attaches the statistics to the nominal run's result before the summary is written."""
+
+    def __init__(self, block: dict):
+        self.block = block
+
+    def state(self, *a): pass
+    def event(self, *a): pass
+    def covariance(self, *a): pass
+    def measurement(self, *a): pass
+    def residual(self, *a): pass
+
+    def finish(self, result: RunResult) -> None:
+        result.mode = "montecarlo"
+        result.montecarlo = self.block
+
+
+def failed_before_start(s: Scenario, mode: str, e: Failure, recorders: list[Recorder]) -> RunResult:
+    """A run that could not start (an initial state that does not converge): a reported result."""
+    result = RunResult(s.mission.title, mode, "failed", failure={
+        "event": e.event, "et": e.et, "utc": None, "message": str(e)})
+    for r in recorders:
+        r.finish(result)
+    return result

@@ -1,0 +1,360 @@
+"""The `midcourse` event: a guidance law toward targets, with execution errors and a policy, in
+every mode (steap-overview §6; raeb-maestro §2).
+
+- The law acts on the targeted nominal (nominal and covariance modes) or on the estimate
+  X̃ + δX̂ (simulate mode). Linear laws (`fta`, `b_plane_2`, `b_plane_3`) command ΔV̂ = Γ δX̂
+  (7.24) — zero on the nominal; nonlinear laws (MAESTRO's, stdlib/laws.py; the convex
+  multi-impulse correction) target from that state.
+- Covariance mode: S = Γ(P_C − P_K)Γᵀ (7.46), the statistical ΔV by Hoffman–Young (7.49)-(7.50),
+  W before and after (7.55)-(7.56), Q̃ from the execution errors (QCOMP) and the update
+  P_K⁺ = P_K + diag(0, Q̃), P_C⁺ = P_K⁺ (7.13)-(7.16). Nonlinear laws use the linear policy they
+  reduce to for these statistics (minimum_fuel → 2VBP, fixed_time_of_arrival → FTA, others → 3VBP).
+- Simulate mode: the actual impulse is the commanded one plus execution errors; the nominal is
+  re-targeted to the estimate (7.6)-(7.7); perfect ΔV, navigation error and the target errors
+  ε_nav, ε_ex, ε_tot (7.51)-(7.61) are reported.
+- Policies: skip_if (ΔV or predicted miss), cap, compute_only, execute (later, or at a geometric event).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+
+from mis.interpreter.run.context import Failure, RunContext, vehicle_elements
+from mis.interpreter.frontend.graph import Node
+from mis.interpreter.run.handlers.burns import apply_impulse, engine_isp, engine_model, schedule_burn
+from mis.interpreter.run.handlers.fixed_angle import fixed_angle_approach_correction, fixed_angle_correction
+from mis.interpreter.run.handlers.targeting import static_time
+from mis.interpreter.frontend.model.scenario import MidcourseEvent, Target
+from mis.interpreter.navigation.simulation import execution_model
+from mis.stdlib import aimpoint, bplane, convex, estimation, frames, guidance, laws, reports
+from mis.stdlib.execution import qcomp, sample_execution_errors
+from mis.stdlib.insertion import SolidRetro
+from mis.stdlib.propagators.base import EventSpec, PropagationError
+from mis.stdlib.timescales import et_to_iso
+
+LINEAR = {"fta": "fta", "b_plane_2": "2vbp", "b_plane_3": "3vbp"}
+EQUIVALENT = {"minimum_fuel": "2vbp", "fixed_time_of_arrival": "fta", "fixed_angle": "fta",
+              "fixed_angle_approach": "fta"}  # else 3vbp
+NEGLIGIBLE_DV = 1e-6  # km/s: a convex impulse below 1 mm/s is the solver's round-off, not a burn
+QUANTITIES = {"fta": ("x_ca_km", "y_ca_km", "z_ca_km"), "2vbp": ("bdt_km", "bdr_km"),
+              "3vbp": ("bdt_km", "bdr_km", "t_si_s")}
+
+
+def _pole(ctx: RunContext, t: Target, et: float, which: str) -> np.ndarray:
+    return bplane.ecliptic_pole_icrf() if which == "ecliptic" else frames.pole(t.body, et)
+
+
+def _aim(ctx: RunContext, t: Target) -> dict[str, float]:
+    if t.r_ca is not None and t.inclination is not None:
+        return {"r_ca": t.r_ca, "inclination": t.inclination}
+    if t.b_dot_t is not None and t.b_dot_r is not None:
+        return {"b_dot_t": t.b_dot_t, "b_dot_r": t.b_dot_r}
+    raise Failure(f"the target at {t.body} needs r_ca and inclination, or b_dot_t and b_dot_r", ctx.vehicle.et)
+
+
+def flyby_context(ctx: RunContext, e: MidcourseEvent) -> laws.FlybyContext:
+    prop, t = ctx.propagator, e.target
+    sc = ctx.scenario.vehicle(e.vehicle)
+    return laws.FlybyContext(
+        t.body, ctx.scenario.mission.max_duration, mu=ctx.env.gm(t.body), soi=ctx.env.soi(t.body),
+        pole=_pole(ctx, t, ctx.vehicle.et, e.pole), equator_pole=frames.pole(t.body, ctx.vehicle.et),
+        body_state=lambda b, tt: np.zeros(6) if b == prop.center else ctx.env.state(b, prop.center, tt),
+        mass=ctx.vehicle.mass, isp=engine_isp(sc, e.engine) or 226.0,
+        stop_at="ca" if t.evaluate_at == "closest_approach" else None)
+
+
+def _retro(ctx: RunContext, e: MidcourseEvent) -> SolidRetro:
+    p = e.law
+    sc = ctx.scenario.vehicle(e.vehicle)
+    m = next((mo for mo in (sc.motors if sc else []) if mo.name == p.motor), None)
+    if m is None or m.isp is None or m.propellant is None:
+        raise Failure(f"law {p.plugin} needs the solid motor '{p.motor}' with isp and propellant (a fixed total "
+                      "impulse)", ctx.vehicle.et, e.name)
+    return SolidRetro(m.isp * 9.80665e-3 * m.propellant, m.propellant, m.jettison or 0.0)
+
+
+def nonlinear_law(ctx: RunContext, e: MidcourseEvent) -> Any:
+    p, t = e.law, e.target
+    name = p.plugin
+    if name == "minimum_fuel":
+        return laws.MinimumMidcourseFuel(_aim(ctx, t))
+    if name == "fixed_time_of_arrival":
+        if t.t_ca is None:
+            raise Failure("fixed_time_of_arrival needs the target's t_ca", ctx.vehicle.et, e.name)
+        return laws.FixedTimeOfArrival(_aim(ctx, t), static_time(ctx, t.t_ca))
+    if name == "fixed_target_energy":
+        if t.c3 is None:
+            raise Failure("fixed_target_energy needs the target's c3", ctx.vehicle.et, e.name)
+        return laws.FixedTargetEnergy(_aim(ctx, t), t.c3)
+    if name == "variable_target_energy":
+        return laws.VariableTargetEnergy(_aim(ctx, t), p.orbit_radius, _retro(ctx, e))
+    if name == "minimum_total_fuel":
+        return laws.MinimumTotalFuel(_aim(ctx, t), p.orbit_radius, p.orbit_inclination, _retro(ctx, e))
+    if name == "variable_target_inclination":
+        return laws.VariableTargetInclination(p.orbit_radius, p.orbit_inclination, _retro(ctx, e))
+    if name == "variable_approach_distance":
+        return laws.VariableApproachDistance(p.orbit_radius, p.orbit_inclination, _retro(ctx, e))
+    if name == "fixed_attitude":
+        direction = np.array([math.cos(p.dec) * math.cos(p.ra), math.cos(p.dec) * math.sin(p.ra), math.sin(p.dec)])
+        delays = np.linspace(0.0, p.max_delay, p.delay_steps)
+        return laws.FixedAttitude(_aim(ctx, t), direction, delays, np.linspace(-p.max_dv, p.max_dv, p.dv_steps))
+    raise Failure(f"law '{name}' has no nonlinear form", ctx.vehicle.et, e.name)
+
+
+def _convex(ctx: RunContext, e: MidcourseEvent, x: np.ndarray, out: dict[str, Any],
+            ) -> tuple[np.ndarray, list[tuple[float, np.ndarray]]]:
+    """The convex multi-impulse correction (stdlib/convex.py): the first impulse now, the others at
+    their epochs; reports every impulse and the single-impulse ΔV it is no worse than."""
+    p, v = e.law, ctx.vehicle
+    aim = _aim(ctx, e.target)
+    c = flyby_context(ctx, e)
+    names = list(aim)
+    tol = np.array([p.tolerance / 1000.0 if n == "inclination" else p.tolerance for n in names])
+    times = [v.et + k * p.spacing for k in range(p.impulses)]
+
+    def final(t_k: float, x_k: np.ndarray) -> np.ndarray:
+        return c.problem(ctx.propagator, t_k, x_k, aim).residual(np.zeros(3))
+
+    seq = convex.ImpulseSequence(ctx.propagator, v.et, x, times, final)
+    try:
+        res = convex.correct_multi_impulse(seq, tol, trust_radius=p.trust_radius)
+    except (PropagationError, ValueError, np.linalg.LinAlgError) as exc:
+        raise Failure(f"midcourse '{e.name}' (convex_multi_impulse): {exc}", v.et, e.name) from None
+    out["converged"] = bool(res.converged)
+    if not res.converged:
+        out["reason"] = res.reason or "the nonlinear miss is out of tolerance"
+        raise Failure(f"midcourse '{e.name}' (convex_multi_impulse) did not converge: {out['reason']}", v.et, e.name)
+    out["impulses"] = [{"utc": et_to_iso(t), "dv_m_s": float(np.linalg.norm(d) * 1e3)}
+                       for t, d in zip(res.times, res.dvs, strict=True)]
+    out["total_dv_m_s"] = float(res.total * 1e3)
+    out["iterations"] = int(res.iterations)
+    return np.asarray(res.dvs[0], dtype=float), [(float(t), np.asarray(d, dtype=float))
+                                                 for t, d in zip(res.times[1:], res.dvs[1:], strict=True)]
+
+
+def linear_policy(ctx: RunContext, e: MidcourseEvent, kind: str, x: np.ndarray) -> guidance.LinearPolicy:
+    """Γ and η of FTA, 2VBP or 3VBP about the state x at the event (STMs of the mission's propagator)."""
+    v, prop, t = ctx.vehicle, ctx.propagator, e.target
+    body_state = lambda b, tt: np.zeros(6) if b == prop.center else ctx.env.state(b, prop.center, tt)  # noqa: E731
+    if kind == "3vbp":
+        targets = guidance.soi_targets(prop, v.et, t.body, max_duration=ctx.scenario.mission.max_duration,
+                                       mu=ctx.env.gm(t.body), soi=ctx.env.soi(t.body),
+                                       pole=_pole(ctx, t, v.et, e.pole), body_state=body_state)
+        return guidance.three_vbp_policy(targets, x)
+    arc, rel = _arrival(ctx, e, kind, x, stm=True)
+    if kind == "fta":
+        return guidance.fta_policy(arc.stm)
+    m = guidance.bplane_partials(rel, ctx.env.gm(t.body), _pole(ctx, t, arc.t1, e.pole), "exact")
+    return guidance.two_vbp_policy(m, arc.stm)
+
+
+def _arrival(ctx: RunContext, e: MidcourseEvent, kind: str, x: np.ndarray, stm: bool = False) -> tuple[Any, np.ndarray]:
+    """The arc from the event to the policy's target point (closest approach for FTA, else SOI
+    entry) and the state there relative to the target body."""
+    v, prop, t = ctx.vehicle, ctx.propagator, e.target
+    stop = "closest_approach" if kind == "fta" else "soi_entry"
+    arc = prop.propagate(v.et, x, v.et + ctx.scenario.mission.max_duration, stm=stm,
+                         events=[EventSpec(stop, t.body, terminal=True)])
+    if arc.stopped_by is None or arc.stopped_by.spec.kind != stop:
+        raise Failure(f"{kind.upper()} guidance: the nominal does not reach {stop}({t.body})", v.et, e.name)
+    center = np.zeros(6) if t.body == prop.center else ctx.env.state(t.body, prop.center, arc.t1)
+    return arc, arc.x1 - center
+
+
+def handle_midcourse(ctx: RunContext, node: Node) -> dict[str, Any]:
+    e: MidcourseEvent = node.event  # type: ignore[assignment]
+    v, nav, sample = ctx.vehicle, ctx.nav, ctx.sample
+    name = e.law.plugin
+    x_law = v.x if sample is None else v.x + sample.dx_hat[:6]  # the estimate in SIMUL
+    kind = LINEAR.get(name) or EQUIVALENT.get(name, "3vbp")
+    policy = linear_policy(ctx, e, kind, v.x) if (name in LINEAR or nav is not None) else None
+    out: dict[str, Any] = {"law": name}
+    if name in LINEAR:
+        dv = policy.dv(sample.reference_deviations(v.x)[1]) if sample is not None else np.zeros(3)
+    elif name == "fixed_angle":  # TN D-6461's onboard rule (handlers/fixed_angle.py)
+        out.update(fixed_angle_correction(ctx, e))
+        dv = np.array(out.pop("dv_km_s"))
+    elif name == "fixed_angle_approach":  # TN D-6461's approach guidance (handlers/fixed_angle.py)
+        out.update(fixed_angle_approach_correction(ctx, e))
+        dv = np.array(out.pop("dv_km_s"))
+    elif name == "convex_multi_impulse":
+        dv, later = _convex(ctx, e, x_law, out)
+        if not e.compute_only:  # the later impulses: burns the midcourse schedules
+            sc = ctx.scenario.vehicle(e.vehicle)
+            for k, (t_k, dv_k) in enumerate(later, start=2):
+                if np.linalg.norm(dv_k) >= NEGLIGIBLE_DV:
+                    schedule_burn(ctx, node, f"impulse_{k}", t_k, dv_k, isp=engine_isp(sc, e.engine), attitude=name)
+    else:
+        corr = nonlinear_law(ctx, e).correct(ctx.propagator, v.et, x_law, flyby_context(ctx, e))
+        out["converged"] = bool(corr.converged)
+        if not corr.converged:
+            out["reason"] = corr.reason
+            if e.compute_only:
+                return out
+            raise Failure(f"midcourse '{e.name}' ({name}) did not converge: {corr.reason}", v.et, e.name)
+        dv = np.asarray(corr.dv, dtype=float)
+        if corr.t > v.et + 1e-6:  # the law chose a later ignition (fixed attitude): execute then
+            sc = ctx.scenario.vehicle(e.vehicle)
+            schedule_burn(ctx, node, "execute", corr.t, dv, isp=engine_isp(sc, e.engine), attitude=name)
+            return {**out, "dv_km_s": [float(c) for c in dv], "dv_m_s": float(np.linalg.norm(dv) * 1e3),
+                    "executed": False, "ignition_delay_s": corr.t - v.et}
+    dv_bias = np.zeros(3)
+    if e.aimpoint is not None:
+        bias, out["aimpoint"] = _aimpoint(ctx, e, policy, kind)
+        dv_bias = bias
+        dv = dv + bias
+    out["dv_computed_m_s"] = float(np.linalg.norm(dv) * 1e3)
+    dv, policy_note = _policies(ctx, e, dv, x_law)
+    if policy_note:
+        out["policy"] = policy_note
+    if nav is not None and nav.started and policy is not None:
+        out.update(_covariance(ctx, e, policy, dv if name not in LINEAR else dv_bias))
+    if e.compute_only or (policy_note and policy_note.startswith("skipped")):
+        out.update(dv_km_s=[float(c) for c in dv], dv_m_s=float(np.linalg.norm(dv) * 1e3), executed=False)
+        return out
+    if e.execute is not None:
+        return {**out, **_later(ctx, node, e, dv)}
+    if sample is not None:
+        out.update(_simulate(ctx, e, policy, dv))
+    sc = ctx.scenario.vehicle(e.vehicle)
+    out.update(apply_impulse(ctx, dv, isp=engine_isp(sc, e.engine), engine=engine_model(sc, e.engine)))
+    if sample is not None:  # (7.6)-(7.7): the nominal re-targeted to the estimate, δX̂ = 0
+        v.x = v.x + sample.retargeted()
+    out["elements"] = vehicle_elements(ctx, v)
+    return out
+
+
+def _aimpoint(ctx: RunContext, e: MidcourseEvent, policy: guidance.LinearPolicy, kind: str,
+              ) -> tuple[np.ndarray, dict[str, Any]]:
+    """BIAIM (STEAP (7.62)-(7.78)): the bias ΔV Ψ dμ that moves the aimpoint μ* (the nominal's) to
+    the nearest point (A~ = I) whose probability of impact is P_I, or, for `unbiased`, the ΔV that
+    removes the bias imparted before. The nominal takes the bias (ΔV_UP, (7.17))."""
+    nav, v, t = ctx.nav, ctx.vehicle, e.target
+    if nav is None:  # like a measurement schedule, a statistical feature nominal mode leaves out
+        return np.zeros(3), {"kind": e.aimpoint.kind, "computed": False,
+                             "reason": "nominal mode: the aimpoint needs the covariance"}
+    if not nav.started:
+        raise Failure(f"midcourse '{e.name}': a biased aimpoint needs the knowledge covariance (an initial "
+                      "covariance)", v.et, e.name)
+    _, rel = _arrival(ctx, e, kind, v.x)
+    mu_p = ctx.env.gm(t.body)
+    a = aimpoint.impact_plane_matrix(rel[:3], rel[3:]) if kind == "fta" else None
+    if kind == "fta":
+        tau = rel[:3]
+    else:
+        b = bplane.bplane(rel, mu_p, _pole(ctx, t, v.et, e.pole))
+        tau = np.array([b.b_dot_t, b.b_dot_r])
+    psi = aimpoint.psi_matrix(kind, policy.eta, a)
+    previous = ctx.aim_bias.get((v.name, t.body), np.zeros(2))
+    if e.aimpoint.kind == "unbiased":
+        ctx.aim_bias.pop((v.name, t.body), None)
+        dv = -psi @ previous
+        return dv, {"kind": "unbiased", "computed": True, "removed_km": [float(c) for c in previous],
+                    "dv_bias_m_s": float(np.linalg.norm(dv) * 1e3)}
+    if e.aimpoint.impact_probability is None:
+        raise Failure(f"midcourse '{e.name}': `aimpoint biased` needs impact_probability", v.et, e.name)
+    mu_star = aimpoint.aimpoint(kind, tau, a) - previous  # the unbiased aim point
+    v_inf = math.sqrt(max(float(rel[3:] @ rel[3:]) - 2.0 * mu_p / float(np.linalg.norm(rel[:3])), 1e-12))
+    r_c = aimpoint.capture_radius(kind, ctx.env.radius(t.body), mu_p, v_inf)
+    model = execution_model(e.execution)
+    q_of_dv = (lambda dv: qcomp(dv, model)) if model is not None else None  # noqa: E731
+    p_k = nav.knowledge()
+    base = guidance.erran_guidance(policy, p_k[:6, :6], np.asarray(nav.p_control)[:6, :6]).statistical.vector
+    sol = aimpoint.biased_aimpoint(kind, mu_star, policy.eta, psi, p_k[:6, :6], e.aimpoint.impact_probability, r_c,
+                                   q_of_dv=q_of_dv, dv_base=base, a=a, previous_bias=previous)
+    ctx.aim_bias[(v.name, t.body)] = np.asarray(sol.delta_mu, dtype=float)
+    return np.asarray(sol.dv_bias, dtype=float), {
+        "kind": "biased", "computed": True, "impact_probability_limit": e.aimpoint.impact_probability,
+        "impact_probability": float(sol.p_oi), "capture_radius_km": r_c,
+        "mu_star_km": [float(c) for c in mu_star], "mu_km": [float(c) for c in sol.mu],
+        "bias_km": [float(c) for c in sol.delta_mu], "biased": bool(sol.biased), "converged": bool(sol.converged),
+        "dv_bias_m_s": float(np.linalg.norm(sol.dv_bias) * 1e3)}
+
+
+def _policies(ctx: RunContext, e: MidcourseEvent, dv: np.ndarray, x: np.ndarray) -> tuple[np.ndarray, str]:
+    size = float(np.linalg.norm(dv))
+    if e.skip_if is not None:
+        c = e.skip_if
+        value = size if c.quantity == "dv" else _predicted_miss(ctx, e, x)
+        holds = {"<": value < c.value, "<=": value <= c.value, ">": value > c.value, ">=": value >= c.value}[c.op]
+        if holds:
+            unit = "m/s" if c.quantity == "dv" else "km"
+            shown = value * 1e3 if c.quantity == "dv" else value
+            return np.zeros(3), f"skipped: {c.quantity} {shown:.6g} {unit} {c.op} the threshold"
+    if e.cap is not None and size > e.cap:
+        return dv * (e.cap / size), f"capped at {e.cap * 1e3:g} m/s from {size * 1e3:.6g} m/s"
+    return dv, ""
+
+
+def _predicted_miss(ctx: RunContext, e: MidcourseEvent, x: np.ndarray) -> float:
+    """The B-plane miss (km) of the uncorrected trajectory from the aim point."""
+    c = flyby_context(ctx, e)
+    aim = _aim(ctx, e.target)
+    problem = c.problem(ctx.propagator, ctx.vehicle.et, x, aim)
+    return float(np.linalg.norm(problem.residual(np.zeros(3))[:2]))
+
+
+def _covariance(ctx: RunContext, e: MidcourseEvent, policy: guidance.LinearPolicy, dv_update: np.ndarray) -> dict:
+    """ERRAN's guidance statistics and the P_K/P_C update (GUIDM)."""
+    nav = ctx.nav
+    p_k, p_c = nav.knowledge(), np.asarray(nav.p_control)
+    g = guidance.erran_guidance(policy, p_k[:6, :6], p_c[:6, :6], execution_model(e.execution), dv_update)
+    q_a = np.zeros_like(p_k)
+    q_a[3:6, 3:6] = g.q_tilde
+    nav.filter.add(q_a)  # (7.13): P_K+ = P_K + diag(0, Q~)
+    nav.p_control = estimation.symmetrize(nav.knowledge()).copy()  # (7.16): P_C+ = P_K+
+    quantities = QUANTITIES[policy.name]
+    return {"dv_stat_m_s": g.statistical.rho * 1e3, "sigma_dv_m_s": g.statistical.sigma * 1e3,
+            "policy_linear": policy.name,
+            "target_covariance": {"quantities": list(quantities), "before": _spread(g.w_minus, quantities),
+                                  "after": _spread(g.w_plus, quantities)}}
+
+
+def _spread(w: np.ndarray, names: tuple[str, ...]) -> dict[str, Any]:
+    sig = np.sqrt(np.clip(np.diag(w), 0.0, None))
+    out: dict[str, Any] = {"sigma": {n: float(s) for n, s in zip(names, sig, strict=True)}}
+    if w.shape[0] >= 2:
+        ell = reports.ellipse(w[:2, :2])
+        out["ellipse"] = {"smaa": float(ell.smaa), "smia": float(ell.smia), "theta_deg": float(ell.theta_deg)}
+    return out
+
+
+def _simulate(ctx: RunContext, e: MidcourseEvent, policy: guidance.LinearPolicy | None, dv: np.ndarray) -> dict:
+    """SIMUL's guidance quantities (7.51)-(7.61) to first order about the nominal (the policy's η)."""
+    sample, v = ctx.sample, ctx.vehicle
+    if policy is None:
+        return {}
+    dx_actual, dx_estimate = sample.reference_deviations(v.x)
+    ddv_model = sample.actual_execution() or execution_model(e.execution)
+    ddv = sample_execution_errors(dv, ddv_model, sample.rng) if ddv_model is not None and np.any(dv) else np.zeros(3)
+    sg = guidance.simul_guidance(policy, dx_actual, dx_estimate, ddv)
+    sample.pending_ddv = ddv  # the same execution error is applied to the actual impulse
+    names = QUANTITIES[policy.name]
+    return {"dv_perfect_m_s": float(np.linalg.norm(sg.dv_perfect) * 1e3),
+            "dv_nav_error_m_s": float(np.linalg.norm(sg.dv_nav_error) * 1e3),
+            "target_errors": {grp: {n: float(val) for n, val in zip(names, vec, strict=True)}
+                              for grp, vec in (("nav", sg.eps_nav), ("ex", sg.eps_ex), ("tot", sg.eps_tot))}}
+
+
+def _later(ctx: RunContext, node: Node, e: MidcourseEvent, dv: np.ndarray) -> dict[str, Any]:
+    """Compute now, execute later (STEAP KMXQ 4): a burn scheduled at `execute`."""
+    sc = ctx.scenario.vehicle(e.vehicle)
+    t = e.execute
+    if t.base == "geometric":
+        burn = schedule_burn(ctx, node, "execute", math.nan, dv, isp=engine_isp(sc, e.engine), attitude="planned")
+        burn.et = None
+        burn.root = ("geometric", t.geometric, t.body, t.altitude)
+        burn.offset = t.offset
+        when = t.describe()
+    else:
+        et = static_time(ctx, t)
+        if et < ctx.vehicle.et:
+            raise Failure(f"midcourse '{e.name}' would execute before it is computed", ctx.vehicle.et, e.name)
+        schedule_burn(ctx, node, "execute", et, dv, isp=engine_isp(sc, e.engine), attitude="planned")
+        when = t.describe()
+    return {"dv_km_s": [float(c) for c in dv], "dv_m_s": float(np.linalg.norm(dv) * 1e3), "executed": False,
+            "execute": when}
+

@@ -1,0 +1,342 @@
+"""The runner: walks the event graph in time order, propagating the vehicles between events
+and handing each event to its handler. It emits records (states, events) to recorders and
+never formats output itself.
+
+Geometric times (periapsis(Moon), soi_entry(Moon) - 1 h, ...) are resolved when propagation
+locates them. A resolution is final once the trajectory passes it; an event that changes the
+trajectory before that point (a maneuver) sends the geometric event to be located again.
+A numerical failure (a propagation guard, an epoch outside the ephemeris, a handler that
+cannot complete) ends the run with status "failed", the event and the epoch where it
+happened; it is a result, not a crash.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from typing import Any, Protocol
+
+import numpy as np
+
+from mis.interpreter.run.context import Failure, RunContext, Vehicle, vehicle_elements
+from mis.grammar.diagnostics import Diagnostic
+from mis.interpreter.navigation.generalized import refusals
+from mis.interpreter.frontend.graph import EventGraph, Node
+from mis.interpreter.run.handlers import HANDLERS
+from mis.interpreter.frontend.model.scenario import Scenario
+from mis.interpreter.navigation.covariance import NavigationError
+from mis.interpreter.navigation.simulation import simulation_summary
+from mis.stdlib.ephemeris import EphemerisRangeError
+from mis.stdlib.propagators.base import Arc, EventSpec, PropagationError
+from mis.stdlib.timescales import et_to_iso
+
+MODES = ("nominal", "covariance", "simulate", "montecarlo")
+EPOCH_TOL = 1e-6  # s: events closer than this are at one epoch
+CHUNK = 5 * 86400.0  # s: propagation toward an unresolved geometric event goes in chunks
+
+
+class Recorder(Protocol):
+    def state(self, vehicle: str, et: float, x: np.ndarray) -> None: ...
+
+    def event(self, record: dict[str, Any]) -> None: ...
+
+    def covariance(self, vehicle: str, record: dict[str, Any]) -> None: ...
+
+    def measurement(self, site: str, record: dict[str, Any]) -> None: ...
+
+    def residual(self, site: str, record: dict[str, Any]) -> None: ...
+
+    def finish(self, result: RunResult) -> None: ...
+
+
+@dataclass
+class RunResult:
+    scenario: str
+    mode: str
+    status: str  # 'ok' | 'failed'
+    events: list[dict[str, Any]] = field(default_factory=list)
+    final: dict[str, Any] = field(default_factory=dict)
+    failure: dict[str, Any] | None = None
+    navigation: dict[str, Any] | None = None  # covariance mode: the measurements processed
+    simulation: dict[str, Any] | None = None  # simulate mode: the sample's consistency and errors
+    montecarlo: dict[str, Any] | None = None  # montecarlo mode: the statistics of the samples
+
+
+def unsupported(s: Scenario, mode: str) -> list[Diagnostic]:
+    """Event kinds and modes this version cannot run yet, as positioned diagnostics."""
+    out = []
+    if mode not in MODES:
+        out.append(Diagnostic(f"run mode '{mode}' is not available yet; this version runs "
+                              + " and ".join(f"'{m}'" for m in MODES), s.mission.span_of("mode"), code="unsupported"))
+    if mode not in ("covariance", "simulate", "montecarlo"):
+        for e in s.events:
+            if e.kind == "eigen":
+                out.append(Diagnostic(f"eigen '{e.name}' needs covariance mode (--mode covariance)", e.span_of(),
+                                      code="unsupported"))
+    if mode in ("covariance", "simulate", "montecarlo"):
+        for e in s.events:
+            if e.kind == "initial" and e.covariance is None:
+                out.append(Diagnostic(f"{mode} mode needs the initial covariance of '{e.name}' "
+                                      "(covariance diag(...))", e.span_of(), code="unsupported"))
+    if mode not in ("simulate", "montecarlo"):
+        for e in s.events:
+            if e.kind == "quasi_linear":
+                out.append(Diagnostic(f"quasi_linear '{e.name}' needs simulate mode (--mode simulate)", e.span_of(),
+                                      code="unsupported"))
+    out.extend(refusals(s, mode))
+    for e in s.events:
+        if e.kind not in HANDLERS:
+            out.append(Diagnostic(f"event kind '{e.kind}' ({e.name}) is not supported by the runner yet",
+                                  e.span_of(), code="unsupported",
+                                  hints=("supported: " + ", ".join(sorted(HANDLERS)),)))
+    return out
+
+
+class Runner:
+    def __init__(self, ctx: RunContext, graph: EventGraph, recorders: Sequence[Recorder]):
+        self.ctx = ctx
+        self.graph = graph
+        self.recorders = list(recorders)
+        self.done: set[str] = ctx.done
+        ctx.emit = self._emit_state
+        ctx.recorders = self.recorders
+        self.result = RunResult(ctx.scenario.mission.title, ctx.mode, "ok")
+
+    # -- records
+    def _emit_states(self, v: Vehicle, arc: Arc, t_end: float) -> None:
+        if not self.recorders:  # a Monte Carlo sample: nothing to evaluate the arc for
+            return
+        step = self.ctx.scenario.output.state_step
+        span = t_end - arc.t0
+        n = max(1, int(np.ceil(abs(span) / step)))
+        for k in range(1, n + 1):
+            t = arc.t0 + span * k / n
+            x = arc.state(t)
+            for r in self.recorders:
+                r.state(v.name, t, self.ctx.to_output(x, t))
+
+    def _emit_state(self, vehicle: str, et: float, x: np.ndarray) -> None:
+        for r in self.recorders:
+            r.state(vehicle, et, self.ctx.to_output(x, et))
+
+    def _emit_event(self, record: dict[str, Any]) -> None:
+        self.result.events.append(record)
+        for r in self.recorders:
+            r.event(record)
+
+    # -- the walk
+    def run(self) -> RunResult:
+        try:
+            self._walk()
+        except (PropagationError, EphemerisRangeError, Failure) as e:
+            et = getattr(e, "et", None)
+            event = getattr(e, "event", None) or "propagation"
+            self.result.status = "failed"
+            self.result.failure = {"event": event, "et": et, "utc": et_to_iso(et) if et is not None else None,
+                                   "message": str(e)}
+        self._finish()
+        return self.result
+
+    def _walk(self) -> None:
+        for node in sorted((n for n in self.graph.nodes.values() if n.kind == "initial"), key=lambda n: n.order):
+            self._execute([node])
+        while True:
+            pending = [n for n in self.graph.static_order() if n.name not in self.done]
+            roots = self.graph.geometric_roots()
+            if not pending and not roots:
+                return
+            if self._terminated():
+                return
+            self._advance(pending[0] if pending else None, roots)
+
+    def _advance(self, next_static: Node | None, roots: set[tuple]) -> None:
+        """Propagate to the next stop — a static event, a planned measurement (covariance mode),
+        or an event resolved on the way — and run what is due there.
+
+        When an unresolved geometric event has an event before it (`soi_entry(Moon) - 1 h`), the
+        propagation looks ahead in chunks without moving the vehicle until it finds the
+        geometric event, then moves the vehicle only as far as the earliest event due."""
+        v, nav = self.ctx.vehicle, self.ctx.nav
+        limit = self.ctx.t_start + self.ctx.scenario.mission.max_duration
+        target = next_static.et if next_static is not None else min(v.et + CHUNK, limit)
+        if next_static is not None and next_static.et < v.et - EPOCH_TOL:
+            raise Failure(f"{next_static.kind} '{next_static.name}' falls before the vehicle's epoch",
+                          next_static.et, next_static.name)
+        measurement = nav.due(target) if nav is not None else None
+        if measurement is not None and measurement < v.et - EPOCH_TOL:  # never propagate backwards
+            raise Failure(f"internal error: the measurement at {et_to_iso(measurement)} was passed by the vehicle "
+                          f"at {et_to_iso(v.et)}", v.et, "propagation")
+        stop = measurement if measurement is not None else target
+        lookback = any(n.dynamic and n.et is None and n.offset < 0 and n.name not in self.done
+                       for n in self.graph.nodes.values())
+        specs = [self._spec(root) for root in sorted(roots, key=str)]
+        arcs: list[Arc] = []
+        t, x = v.et, v.x
+        while True:
+            arc = self.ctx.propagator.propagate(t, x, stop, stm=nav is not None, events=specs)
+            arcs.append(arc)
+            t_next = self._resolved(arc, v.et)
+            if next_static is not None or measurement is not None:
+                t_next = arc.t1 if t_next is None else min(t_next, arc.t1)
+            stuck = arc.stopped_by is not None and arc.t1 < stop - EPOCH_TOL
+            if t_next is not None or stuck or not lookback or stop >= limit - EPOCH_TOL:
+                break
+            t, x, stop = arc.t1, arc.x1, min(arc.t1 + CHUNK, limit)
+        hit = arcs[-1].stopped_by
+        impact = hit is not None and hit.spec.kind == "impact" and self._match(self._root(hit)) not in roots
+        if impact and (t_next is None or t_next >= arcs[-1].t1 - EPOCH_TOL):  # nothing to do before the impact
+            for a in arcs:
+                self._emit_states(v, a, a.t1)
+            v.et, v.x = arcs[-1].t1, arcs[-1].x1
+            raise Failure(f"impact on {hit.spec.body} at {et_to_iso(hit.et)}", hit.et, "propagation")
+        if t_next is None:  # nothing due in this chunk
+            if arcs[-1].t1 >= limit - EPOCH_TOL and next_static is None:
+                missing = ", ".join(f"{k}({b})" for (_, k, b, _) in sorted(roots, key=str))
+                raise Failure(f"{missing} not reached within the mission's max_duration "
+                              f"({self.ctx.scenario.mission.max_duration / 86400:g} d)", arcs[-1].t1, "propagation")
+            t_next = arcs[-1].t1
+        t_next = max(t_next, v.et)
+        if nav is not None and len(arcs) > 1:  # a look-ahead crossed planned measurements: stop at the first
+            first = nav.due(t_next)
+            if first is not None and first < t_next - EPOCH_TOL:
+                t_next = measurement = max(first, v.et)
+        for a in arcs:  # move along the arcs up to t_next
+            if a.t0 >= t_next - EPOCH_TOL and a is not arcs[0]:
+                break
+            end = min(t_next, a.t1)
+            self._emit_states(v, a, end)
+            self._move(v, a, end)
+        if nav is not None and measurement is not None and abs(t_next - measurement) <= EPOCH_TOL:
+            self._measure(t_next)
+        while True:  # events a handler schedules at this same epoch run in this pass too
+            due = [n for n in self.graph.nodes.values()
+                   if n.et is not None and n.name not in self.done and abs(n.et - t_next) <= EPOCH_TOL]
+            if not due or self._terminated():
+                return
+            self._execute(sorted(due, key=self.graph._key))
+
+    def _spec(self, root: tuple) -> EventSpec:
+        _, kind, body, altitude = root
+        value = self.ctx.env.radius(body) + altitude if altitude is not None else None
+        return EventSpec(kind, body, terminal=kind == "impact", value=value)
+
+    def _root(self, hit) -> tuple:
+        s = hit.spec
+        altitude = s.value - self.ctx.env.radius(s.body) if s.kind == "impact" and s.value is not None else None
+        return ("geometric", s.kind, s.body, altitude)
+
+    def _match(self, root: tuple) -> tuple:
+        """The pending root a located event stands for (altitudes compared to 1 mm)."""
+        for r in self.graph.geometric_roots():
+            if r[:3] == root[:3] and (r[3] is None) == (root[3] is None) and (
+                    r[3] is None or abs(r[3] - root[3]) < 1e-6):
+                return r
+        return root
+
+    def _resolved(self, arc: Arc, now: float) -> float | None:
+        """Resolve the geometric events the arc located; the earliest epoch now due on it."""
+        t_next = None
+        for hit in arc.events:
+            root = self._match(self._root(hit))
+            if root in self.graph.geometric_roots():
+                for n in self.graph.resolve(root, hit.et):
+                    if n.et < now - EPOCH_TOL:
+                        raise Failure(f"{n.kind} '{n.name}' resolves to {et_to_iso(n.et)}, before the "
+                                      f"vehicle's epoch {et_to_iso(now)}", n.et, n.name)
+                    if n.et <= arc.t1 + EPOCH_TOL and (t_next is None or n.et < t_next):
+                        t_next = n.et
+        return t_next
+
+    def _terminated(self) -> bool:
+        return any(self.graph.nodes[n].kind == "terminate" for n in self.done if n in self.graph.nodes)
+
+    def _move(self, v: Vehicle, arc: Arc, t: float) -> None:
+        """The vehicle to epoch t along the arc; the covariance layer along with it."""
+        nav, sample = self.ctx.nav, self.ctx.sample
+        if nav is not None and nav.started and t != v.et:
+            stm = arc.stm if t == arc.t1 else self.ctx.propagator.propagate(v.et, v.x, t, stm=True).stm
+            phi_a = nav.advance(v.et, v.x, t, stm)
+            if sample is not None and phi_a is not None:
+                try:
+                    sample.advance(v.et, t, phi_a)
+                except NavigationError as e:
+                    raise Failure(str(e), e.et, e.event) from None
+        v.x = arc.state(t) if t != arc.t1 else arc.x1
+        v.et = t
+        if nav is not None and nav.started:
+            for r in self.recorders:
+                r.covariance(v.name, nav.record(t))
+
+    def _measure(self, et: float) -> None:
+        v, nav, sample = self.ctx.vehicle, self.ctx.nav, self.ctx.sample
+        x_earth = self.ctx.shift(v.x, et, self.ctx.propagator.center, "Earth")
+        x_actual = self.ctx.shift(sample.x_actual, et, self.ctx.propagator.center, "Earth") if sample else None
+        try:
+            records, residuals = nav.measure(et, x_earth, sample, x_actual)
+        except NavigationError as e:
+            raise Failure(str(e), e.et, e.event) from None
+        for rec in records:
+            for r in self.recorders:
+                r.measurement(rec["site"], rec)
+        for rec in residuals:
+            for r in self.recorders:
+                r.residual(rec["site"], rec)
+        if sample is not None and residuals and self.ctx.scenario.mission.estimator.extended:
+            shift = sample.recenter()  # an extended filter: the nominal follows the estimate
+            v.x = v.x + np.array(shift["shift_km"] + shift["shift_km_s"])
+        if records:
+            for r in self.recorders:
+                r.covariance(v.name, nav.record(et))
+
+    def _execute(self, nodes: list[Node]) -> None:
+        for node in nodes:
+            v = self.ctx.vehicle
+            before = None if v.x is None else v.x.copy()
+            if node.et is not None and node.kind != "initial":
+                v.et = node.et
+            actual = self.ctx.nav.actual if self.ctx.nav is not None else None
+            if actual is not None:
+                actual.event = node
+            data = HANDLERS[node.kind](self.ctx, node)
+            if actual is not None:
+                actual.after_event(self.ctx, node, data, before)
+            self.done.add(node.name)
+            node.executed = True
+            record = {"name": node.name, "kind": node.kind, "et": v.et, "utc": et_to_iso(v.et), **data}
+            self._emit_event(record)
+            changed = before is None or not np.array_equal(before, v.x)
+            if changed and before is not None:
+                for root in {n.root for n in self.graph.nodes.values() if n.dynamic and n.name not in self.done}:
+                    self.graph.unresolve(root)  # the trajectory changed: locate them again
+            if changed:  # the state after the event (the state before it is already recorded)
+                for r in self.recorders:
+                    r.state(v.name, v.et, self.ctx.to_output(v.x, v.et))
+            if node.kind == "terminate":
+                return
+
+    def _finish(self) -> None:
+        v = self.ctx.vehicle
+        nav = self.ctx.nav
+        if nav is not None:
+            self.result.navigation = {
+                "estimator": self.ctx.scenario.mission.estimator.plugin, "parameters": list(nav.layout.names[6:]),
+                "measurements_processed": nav.counts["processed"], "measurements_skipped": nav.counts["skipped"],
+            }
+            if self.ctx.probe_nav:  # the released probes' schedules (interpreter/navigation/probes.py)
+                self.result.navigation["probes"] = self.ctx.probe_nav
+            if nav.actual is not None and nav.actual.started and nav.started:
+                self.result.navigation["actual"] = {  # the final statistics, assumed and actual
+                    "et": v.et, "utc": et_to_iso(v.et), "assumed": nav.state_sigmas(),
+                    "actual": nav.actual.sigmas()}
+        if self.ctx.sample is not None and v.x is not None and self.ctx.sample.x_actual is not None:
+            self.result.simulation = simulation_summary(self.ctx, v)
+        if v.x is not None:
+            self.result.final = {
+                "vehicle": v.name, "et": v.et, "utc": et_to_iso(v.et), "center": self.ctx.output_center,
+                "r_km": [float(c) for c in self.ctx.to_output(v.x, v.et)[:3]],
+                "v_km_s": [float(c) for c in self.ctx.to_output(v.x, v.et)[3:]],
+                "mass_kg": v.mass,
+                "elements": vehicle_elements(self.ctx, v),
+            }
+        for r in self.recorders:
+            r.finish(self.result)

@@ -12,8 +12,11 @@ name, values in mis units) and `env` the `stdlib.environment.Environment` of the
 
 from __future__ import annotations
 
+import os
 from dataclasses import dataclass, field
+from functools import cache
 from importlib import import_module
+from importlib.metadata import entry_points
 from typing import Any
 
 REQUIRED = object()
@@ -46,11 +49,17 @@ class Param:
 
 @dataclass(frozen=True, slots=True)
 class PluginSpec:
+    """kind, name, doc (hover text and docs), impl ("module:callable", imported when a run needs
+    it), params. For a law (stdlib/guidance_laws/): `equivalent`, the linear policy of its
+    covariance statistics, and `linear`, whether the law is that policy itself."""
+
     kind: str
     name: str
     doc: str
     impl: str
     params: tuple[Param, ...] = field(default_factory=tuple)
+    equivalent: str | None = None
+    linear: bool = False
 
 
 BUILTIN: tuple[PluginSpec, ...] = (
@@ -190,130 +199,28 @@ ESTIMATORS: tuple[PluginSpec, ...] = (
 )
 
 
-_ORBIT = (Param("orbit_radius", "length", "Radius of the circular orbit to reach after the retro."),
-          Param("orbit_inclination", "angle", "Its inclination to the target body's equator."),
-          Param("motor", "motor", "The fixed-impulse solid retro (with isp and propellant)."))
-
-
-def _law(name: str, doc: str, params: tuple[Param, ...] = ()) -> PluginSpec:
-    return PluginSpec("law", name, doc, "mis.interpreter.run.handlers.guidance:handle_midcourse", params)
-
-
-LAWS: tuple[PluginSpec, ...] = (
-    _law("fta", "Linear fixed-time-of-arrival guidance (STEAP FTA): ΔV = Γ δX̂ nulls the closest-approach "
-         "position deviation at the nominal t_CA, Γ = [−φ2⁻¹φ1 | −I] (7.28)."),
-    _law("b_plane_2", "Linear two-variable B-plane guidance (STEAP 2VBP): the minimum-norm ΔV nulling the B·T, "
-         "B·R deviation, arrival time free (7.37)."),
-    _law("b_plane_3", "Linear three-variable B-plane guidance (STEAP 3VBP): B·T, B·R and the SOI time, η by "
-         "differencing (7.31)."),
-    _law("minimum_fuel", "MAESTRO's minimum midcourse fuel (MFG): the least ΔV reaching the aim point (B·T, B·R "
-         "or r_ca and inclination), arrival time free (critical-plane projection)."),
-    _law("fixed_time_of_arrival", "MAESTRO's FTA: the aim point and the target's t_ca."),
-    _law("fixed_target_energy", "MAESTRO's fixed target energy: the aim point and the target's c3."),
-    _law("variable_target_energy", "MAESTRO's VTE: the aim point and the arrival energy at which the solid retro "
-         "circularises at orbit_radius (the retro's ΔV follows the mass left).", _ORBIT[::2]),
-    _law("minimum_total_fuel", "MAESTRO's MTF: the arrival time minimising midcourse plus trim fuel.", _ORBIT),
-    _law("variable_target_inclination", "MAESTRO's VTI (overburn): the aim that lets an out-of-plane retro at "
-         "periapsis give the circle (orbit_radius, orbit_inclination).", _ORBIT),
-    _law("variable_approach_distance", "MAESTRO's VAD (overburn): the periapsis below orbit_radius that lets an "
-         "in-plane retro at orbit_radius circularise there.", _ORBIT),
-    _law("fixed_attitude", "ΔV along a fixed inertial attitude (spin axis): the ignition delay and magnitude "
-         "scanned, the least B-plane miss refined.", (
-             Param("ra", "angle", "Right ascension of the thrust direction (ICRF)."),
-             Param("dec", "angle", "Declination of the thrust direction (ICRF)."),
-             Param("max_delay", "duration", "Latest ignition after the event.", 0.0, ge=0.0),
-             Param("delay_steps", "int", "Ignition delays scanned.", 1, gt=0),
-             Param("max_dv", "velocity", "Largest |ΔV| scanned (both signs).", 0.05, gt=0.0),
-             Param("dv_steps", "int", "Magnitudes scanned.", 41, gt=1))),
-    _law("convex_multi_impulse", "Minimum total ΔV Σ|ΔV_k| over impulses at the midcourse and `impulses` - 1 "
-         "later epochs `spacing` apart, subject to the STM-linearised targets (a second-order cone program in "
-         "cvxpy, DPP: compiled once), re-linearised to nonlinear convergence and handed to the targeter if "
-         "still out of tolerance. Never worse than one impulse at any of the epochs.", (
-             Param("impulses", "int", "Number of candidate impulses, the first at the midcourse.", 3, ge=1, le=6),
-             Param("spacing", "duration", "Time between candidate impulses.", 86400.0, gt=0.0),
-             Param("tolerance", "length", "Largest miss of a length target (km); angles to tolerance / "
-                   "1000 km rad.", 0.01, gt=0.0),
-             Param("trust_radius", "velocity", "Largest change per ΔV component per convex step.", 0.05,
-                   gt=0.0))),
-    _law("fixed_angle", "NASA TN D-6461's fixed-angle onboard midcourse: preflight, an ensemble of "
-         "injection-perturbed coasts gets its exact fixed-time-of-arrival ΔV toward the nominal at the aim "
-         "time (eqs. (1)-(2)); one inertial direction u (their principal axis) and the gain g(Δr) along it, "
-         "faired against the range deviation at the fix, are tabulated. Onboard: ΔV = g(r_m − r_n(T_pf)) u. "
-         "The nominal is the coast from the initial state.", (
-             Param("fix_time", "duration", "T_pf: the position fix (range measurement), from the initial "
-                   "state (TN: 9.5 h); at or before the midcourse.", gt=0.0),
-             Param("aim", "choice", "The aim point T_S on the nominal: its closest approach to the target "
-                   "body (nominal perilune, the TN's usual choice), its SOI entry, or `aim_time`.",
-                   "closest_approach", choices=("closest_approach", "soi_entry", "time")),
-             Param("aim_time", "duration", "T_S from the initial state, for `aim time`.", 0.0, ge=0.0),
-             Param("samples", "int", "Calibration ensemble size.", 100, gt=3),
-             Param("dispersion", "choice", "The ensemble's injection errors: spherical (sigma_position, "
-                   "sigma_velocity per axis) or the initial state's covariance.", "spherical",
-                   choices=("spherical", "covariance")),
-             Param("sigma_position", "length", "1-sigma per axis of the injection position error (TN: "
-                   "about 3 km).", 3.0, gt=0.0),
-             Param("sigma_velocity", "velocity", "1-sigma per axis of the injection velocity error (TN: "
-                   "about 3 m/s).", 0.003, gt=0.0),
-             Param("degree", "int", "Degree of the polynomial faired through g(Δr).", 1, ge=1, le=5),
-             Param("seed", "int", "Seed of the calibration ensemble: the same preflight tables in every "
-                   "run and sample.", 0, ge=0),
-             Param("range_sigma", "length", "σ_r,mc: 1-sigma noise of the measured range (simulate mode; "
-                   "TN Table I: 0, 22, 44 km).", 0.0, ge=0.0))),
-    _law("fixed_angle_approach", "NASA TN D-6461's approach guidance: preflight, the perilune radius and "
-         "speed of an ensemble of dispersed trajectories are faired against D, their deviation along the "
-         "star line at the maneuver ([A1], or [A2] without a range). Onboard: D from the measured "
-         "star-to-body angle, the faired r_p(D), V_p(D), and the closed-form ΔV [A3]-[A4] that puts that "
-         "conic's perilune at r_p,n (the target's r_ca, else the nominal's), along the fixed direction at λ "
-         "from the nominal selenocentric velocity. `correction second`: the K-ratio correction "
-         "ΔV_2 = g(K D_1 − D_2) [A6]. The nominal is the coast from the initial state; r_p, V_p are flown "
-         "to closest approach in the mission's propagator.", (
-             Param("star", "star", "The measurement star: near the nominal orbit plane (within about 30 deg) "
-                   "and about 90 deg from the nominal range vector at the sphere of influence (TN §4.1)."),
-             Param("lambda", "angle", "λ: the ΔV direction's angle from the nominal selenocentric velocity "
-                   "at the maneuver, in the nominal plane toward the radius vector (TN: 90 deg, near "
-                   "optimum).", 1.5707963267948966, gt=0.0, le=3.141592653589793),
-             Param("correction", "choice", "`first`: the approach maneuver from D; `second`: the K-ratio "
-                   "second correction, with D_1 and the calibration members of the latest first correction "
-                   "before it.", "first", choices=("first", "second")),
-             Param("measure_range", "bool", "D by [A1] with the measured selenocentric range (needed close "
-                   "to the Moon; from the subtended angle), else by [A2] from the star angle alone (near the "
-                   "SOI).", False),
-             Param("dispersion", "choice", "The calibration members: deviations (`spherical`: "
-                   "sigma_position, sigma_velocity per axis; `covariance`: the initial state's) added to the "
-                   "nominal at `disperse_at`, or `midcourse`: the ensemble of the latest `law fixed_angle` "
-                   "midcourse, each member with its fixed-angle ΔV (the TN's trajectories). Not used by a "
-                   "second correction.", "spherical", choices=("spherical", "covariance", "midcourse")),
-             Param("disperse_at", "duration", "When the deviations are added, from the initial state.", 0.0,
-                   ge=0.0),
-             Param("sigma_position", "length", "1-sigma per axis of the members' position deviation.", 10.0,
-                   ge=0.0),
-             Param("sigma_velocity", "velocity", "1-sigma per axis of the members' velocity deviation.",
-                   0.001, ge=0.0),
-             Param("samples", "int", "Calibration ensemble size (spherical, covariance).", 100, gt=3),
-             Param("seed", "int", "Seed of the calibration ensemble: the same preflight tables in every run "
-                   "and sample.", 0, ge=0),
-             Param("degree", "int", "Degree of the polynomials faired through r_p(D) and V_p(D) (second "
-                   "correction: ΔV_2(δD)).", 1, ge=1, le=5),
-             Param("on_course", "float", "Second correction: the fraction of calibration members nearest "
-                   "r_p,n after the first maneuver taken as on course for K (TN §4.5: on or very near the "
-                   "faired line).", 0.2, gt=0.0, le=1.0),
-             Param("fold", "bool", "Add ΔV_add = fold_ratio (∂ΔV/∂r_p) Δr_T,pf to the magnitude [M8]-[M9] "
-                   "(the omitted second midcourse), Δr_T,pf measured by the latest `law fixed_angle` "
-                   "midcourse.", False),
-             Param("fold_ratio", "float", "Δr_p/Δr_T,pf of the fold (TN fig. 18: -0.065).", -0.065),
-             Param("angle_sigma", "angle", "1-sigma noise of the measured star-to-body angle (simulate mode; "
-                   "TN: 10 arcsec).", 0.0, ge=0.0),
-             Param("range_sigma", "length", "1-sigma noise of the measured selenocentric range, with "
-                   "measure_range (simulate mode).", 0.0, ge=0.0))),
-)
-
-
 def specs(kind: str | None = None) -> list[PluginSpec]:
     return [s for s in _all() if kind is None or s.kind == kind]
 
 
+@cache
 def _all() -> tuple[PluginSpec, ...]:
-    return BUILTIN + MEASUREMENTS + ESTIMATORS + LAWS
+    from mis.stdlib import guidance_laws
+
+    return BUILTIN + MEASUREMENTS + ESTIMATORS + guidance_laws.discover() + external()
+
+
+def external() -> tuple[PluginSpec, ...]:
+    """Plugins of other packages: each module named in the environment variable MIS_PLUGINS
+    (comma-separated) or by an entry point of the group `mis.plugins` defines `PLUGIN` (one
+    PluginSpec) or `PLUGINS` (several), declared as the built-in ones are."""
+    names = [m.strip() for m in os.environ.get("MIS_PLUGINS", "").split(",") if m.strip()]
+    names += [ep.value for ep in entry_points(group="mis.plugins")]
+    found: list[PluginSpec] = []
+    for name in dict.fromkeys(names):
+        module = import_module(name)
+        found.extend(getattr(module, "PLUGINS", ()) or (module.PLUGIN,))
+    return tuple(found)
 
 
 def spec(kind: str, name: str) -> PluginSpec:

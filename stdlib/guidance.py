@@ -42,6 +42,11 @@ from mis.stdlib.targets import FlybyProblem
 HY_CONSTANT = math.sqrt(5.4)  # (7.49) as printed (steap-overview §14 item 13)
 
 
+# the target quantities each linear policy nulls, in the order of the rows of its eta (km, s)
+QUANTITIES = {"fta": ("x_ca_km", "y_ca_km", "z_ca_km"), "2vbp": ("bdt_km", "bdr_km"),
+              "3vbp": ("bdt_km", "bdr_km", "t_si_s")}
+
+
 @dataclass(frozen=True)
 class LinearPolicy:
     """A linear guidance policy: its name ('fta', '3vbp', '2vbp'), eta (m x 6) and Gamma (3 x 6)."""

@@ -604,3 +604,14 @@ class FixedAttitude:
         achieved = {"miss_b_dot_t": float(miss[0]), "miss_b_dot_r": float(miss[1])}
         return Correction(u[1] * self._unit(), ok, achieved,
                           t + u[0], reason, {"delay": u[0], "magnitude": u[1], "grid_miss": grid})
+
+
+def solution(law: GuidanceLaw, request: Any) -> Any:
+    """The law's correction from the request's state and flyby context, as a law plugin's Solution
+    (stdlib/guidance_laws): a later ignition epoch only when the law chose one (fixed attitude)."""
+    from mis.stdlib.guidance_laws import Solution
+
+    corr = law.correct(request.propagator, request.et, request.x, request.flyby())
+    later = corr.t if corr.t > request.et + 1e-6 else None
+    return Solution(np.asarray(corr.dv, dtype=float), converged=bool(corr.converged),
+                    reason=corr.reason or None, t=later)

@@ -239,8 +239,7 @@ class ActualLayer:
         ΔV and the root-mean-square target errors of W' = η P'_C ηᵀ before and after (5), (6)."""
         from mis.interpreter.run.handlers import guidance as gh
 
-        name = e.law.plugin
-        policy = gh.linear_policy(ctx, e, gh.LINEAR.get(name) or gh.EQUIVALENT.get(name, "3vbp"), x_before)
+        policy = gh.equivalent_policy(ctx, e, x_before)
         p_k, p_c = self.moment(), self.control_moment()
         mean_before = policy.eta @ self.control_mean[:6]  # E[δτ'] = η E[x'] (4)
         model = self.execution or execution_model(e.execution)
@@ -252,7 +251,7 @@ class ActualLayer:
         self._execution_errors(g.q_tilde)
         self.control_cov = es.symmetrize(self._matrix()).copy()  # (8.76): P'_C+ = P'_K+
         self.control_mean = 0.0 - self.mean  # (8.77): E[x'+] = −E[x̃+]
-        names, mean_after = gh.QUANTITIES[policy.name], policy.eta @ self.control_mean[:6]
+        names, mean_after = guidance.QUANTITIES[policy.name], policy.eta @ self.control_mean[:6]
 
         def rms(w: np.ndarray) -> dict[str, float]:
             return {n: float(v) for n, v in zip(names, np.sqrt(np.clip(np.diag(w), 0.0, None)), strict=True)}

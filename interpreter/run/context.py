@@ -88,6 +88,10 @@ class RunContext:
         """A state relative to `src` re-expressed relative to `dst` (ICRF axes)."""
         return x if src == dst else x + self.env.state(src, dst, et)
 
+    def body_state(self, body: str, et: float) -> np.ndarray:
+        """A body's state relative to the propagator's centre (zero for the centre itself)."""
+        return np.zeros(6) if body == self.propagator.center else self.env.state(body, self.propagator.center, et)
+
     def to_output(self, x: np.ndarray, et: float) -> np.ndarray:
         return self.shift(x, et, self.propagator.center, self.output_center)
 

@@ -12,6 +12,7 @@ from typing import Annotated, Any, ClassVar, Literal, Union
 from pydantic import Field, ValidationInfo, field_validator, model_validator
 
 from mis.interpreter.frontend import plugins
+from mis.stdlib import catalog
 from mis.interpreter.frontend.model.base import Dim, Flag, MisModel, Ref
 from mis.interpreter.frontend.model.types import (
     C3,
@@ -535,8 +536,9 @@ class MidcourseEvent(EventBase):
 
     @model_validator(mode="after")
     def _aimpoint_needs_a_linear_law(self) -> MidcourseEvent:
-        if self.aimpoint is not None and self.law.plugin not in ("fta", "b_plane_2", "b_plane_3"):
-            raise ValueError(f"an aimpoint needs a linear law (fta, b_plane_2, b_plane_3), not {self.law.plugin}")
+        if self.aimpoint is not None and not catalog.spec("law", self.law.plugin).linear:
+            linear = ", ".join(s.name for s in catalog.specs("law") if s.linear)
+            raise ValueError(f"an aimpoint needs a linear law ({linear}), not {self.law.plugin}")
         return self
 
 

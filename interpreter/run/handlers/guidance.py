@@ -22,25 +22,22 @@ from typing import Any
 
 import numpy as np
 
-from mis.interpreter.run.context import Failure, RunContext, vehicle_elements
 from mis.interpreter.frontend.graph import Node
-from mis.interpreter.run.handlers.burns import apply_impulse, engine_isp, engine_model, schedule_burn
-from mis.interpreter.run.handlers.fixed_angle import fixed_angle_approach_correction, fixed_angle_correction
-from mis.interpreter.run.handlers.targeting import static_time
 from mis.interpreter.frontend.model.scenario import MidcourseEvent, Target
 from mis.interpreter.navigation.simulation import execution_model
-from mis.stdlib import aimpoint, bplane, convex, estimation, frames, guidance, laws, reports
+from mis.interpreter.run.context import Failure, RunContext, vehicle_elements
+from mis.interpreter.run.handlers.basic import initial_state
+from mis.interpreter.run.handlers.burns import apply_impulse, engine_isp, engine_model, schedule_burn
+from mis.interpreter.run.handlers.targeting import static_time
+from mis.stdlib import aimpoint, bplane, catalog, estimation, frames, guidance, guidance_laws, laws, reports
 from mis.stdlib.execution import qcomp, sample_execution_errors
+from mis.stdlib.guidance_laws import LawFailure
 from mis.stdlib.insertion import SolidRetro
-from mis.stdlib.propagators.base import EventSpec, PropagationError
-from mis.stdlib.timescales import et_to_iso
+from mis.stdlib.measurements import star_direction
+from mis.stdlib.propagators.base import EventSpec
 
-LINEAR = {"fta": "fta", "b_plane_2": "2vbp", "b_plane_3": "3vbp"}
-EQUIVALENT = {"minimum_fuel": "2vbp", "fixed_time_of_arrival": "fta", "fixed_angle": "fta",
-              "fixed_angle_approach": "fta"}  # else 3vbp
-NEGLIGIBLE_DV = 1e-6  # km/s: a convex impulse below 1 mm/s is the solver's round-off, not a burn
-QUANTITIES = {"fta": ("x_ca_km", "y_ca_km", "z_ca_km"), "2vbp": ("bdt_km", "bdr_km"),
-              "3vbp": ("bdt_km", "bdr_km", "t_si_s")}
+# kinds whose events change the velocity (a law that back-propagates across one would be wrong)
+IMPULSIVE = ("maneuver", "midcourse", "burn", "targeting", "trim")
 
 
 def _pole(ctx: RunContext, t: Target, et: float, which: str) -> np.ndarray:
@@ -56,12 +53,12 @@ def _aim(ctx: RunContext, t: Target) -> dict[str, float]:
 
 
 def flyby_context(ctx: RunContext, e: MidcourseEvent) -> laws.FlybyContext:
-    prop, t = ctx.propagator, e.target
+    t = e.target
     sc = ctx.scenario.vehicle(e.vehicle)
     return laws.FlybyContext(
         t.body, ctx.scenario.mission.max_duration, mu=ctx.env.gm(t.body), soi=ctx.env.soi(t.body),
         pole=_pole(ctx, t, ctx.vehicle.et, e.pole), equator_pole=frames.pole(t.body, ctx.vehicle.et),
-        body_state=lambda b, tt: np.zeros(6) if b == prop.center else ctx.env.state(b, prop.center, tt),
+        body_state=ctx.body_state,
         mass=ctx.vehicle.mass, isp=engine_isp(sc, e.engine) or 226.0,
         stop_at="ca" if t.evaluate_at == "closest_approach" else None)
 
@@ -76,79 +73,98 @@ def _retro(ctx: RunContext, e: MidcourseEvent) -> SolidRetro:
     return SolidRetro(m.isp * 9.80665e-3 * m.propellant, m.propellant, m.jettison or 0.0)
 
 
-def nonlinear_law(ctx: RunContext, e: MidcourseEvent) -> Any:
-    p, t = e.law, e.target
-    name = p.plugin
-    if name == "minimum_fuel":
-        return laws.MinimumMidcourseFuel(_aim(ctx, t))
-    if name == "fixed_time_of_arrival":
-        if t.t_ca is None:
-            raise Failure("fixed_time_of_arrival needs the target's t_ca", ctx.vehicle.et, e.name)
-        return laws.FixedTimeOfArrival(_aim(ctx, t), static_time(ctx, t.t_ca))
-    if name == "fixed_target_energy":
-        if t.c3 is None:
-            raise Failure("fixed_target_energy needs the target's c3", ctx.vehicle.et, e.name)
-        return laws.FixedTargetEnergy(_aim(ctx, t), t.c3)
-    if name == "variable_target_energy":
-        return laws.VariableTargetEnergy(_aim(ctx, t), p.orbit_radius, _retro(ctx, e))
-    if name == "minimum_total_fuel":
-        return laws.MinimumTotalFuel(_aim(ctx, t), p.orbit_radius, p.orbit_inclination, _retro(ctx, e))
-    if name == "variable_target_inclination":
-        return laws.VariableTargetInclination(p.orbit_radius, p.orbit_inclination, _retro(ctx, e))
-    if name == "variable_approach_distance":
-        return laws.VariableApproachDistance(p.orbit_radius, p.orbit_inclination, _retro(ctx, e))
-    if name == "fixed_attitude":
-        direction = np.array([math.cos(p.dec) * math.cos(p.ra), math.cos(p.dec) * math.sin(p.ra), math.sin(p.dec)])
-        delays = np.linspace(0.0, p.max_delay, p.delay_steps)
-        return laws.FixedAttitude(_aim(ctx, t), direction, delays, np.linspace(-p.max_dv, p.max_dv, p.dv_steps))
-    raise Failure(f"law '{name}' has no nonlinear form", ctx.vehicle.et, e.name)
+class LawRequest:
+    """What the run offers a guidance law at its midcourse (stdlib/guidance_laws: `Request`)."""
+
+    def __init__(self, ctx: RunContext, e: MidcourseEvent, x: np.ndarray, policy: guidance.LinearPolicy | None):
+        v, sample = ctx.vehicle, ctx.sample
+        self.ctx, self.e, self._policy = ctx, e, policy
+        self.params, self.target, self.event, self.vehicle = e.law, e.target, e.name, v.name
+        self.et, self.x, self.compute_only = v.et, x, e.compute_only
+        self.x_actual = v.x if sample is None else sample.x_actual
+        self.rng = None if sample is None else sample.rng
+        self.propagator = ctx.propagator
+        self.actual_propagator = ctx.propagator if sample is None else sample.actual_propagator
+        self.memory = ctx.law_state
+        self.max_duration = ctx.scenario.mission.max_duration
+
+    def gm(self, body: str) -> float:
+        return self.ctx.env.gm(body)
+
+    def shift(self, x: np.ndarray, et: float, src: str, dst: str) -> np.ndarray:
+        return self.ctx.shift(x, et, src, dst)
+
+    def flyby(self) -> laws.FlybyContext:
+        return flyby_context(self.ctx, self.e)
+
+    def aim(self) -> dict[str, float]:
+        return _aim(self.ctx, self.target)
+
+    def time(self, spec: Any) -> float:
+        return static_time(self.ctx, spec)
+
+    def retro(self) -> SolidRetro:
+        return _retro(self.ctx, self.e)
+
+    def policy(self) -> guidance.LinearPolicy:
+        return self._policy
+
+    def estimated_deviation(self) -> np.ndarray | None:
+        sample = self.ctx.sample
+        return None if sample is None else sample.reference_deviations(self.ctx.vehicle.x)[1]
+
+    def initial(self) -> tuple[str, float, np.ndarray, np.ndarray | None]:
+        """The latest initial state of the vehicle before the midcourse (its injection)."""
+        ctx = self.ctx
+        found = [(n.et, n.event) for n in ctx.graph.nodes.values()
+                 if n.kind == "initial" and n.et is not None and n.et <= self.et
+                 and (n.event.vehicle or self.vehicle) == (self.e.vehicle or self.vehicle)]
+        if not found:
+            raise LawFailure(f"law {self.params.plugin} needs the vehicle's initial state (its injection)")
+        t, initial = max(found, key=lambda f: f[0])
+        cov = None if initial.covariance is None else np.array(initial.covariance.matrix())
+        return initial.name, t, initial_state(ctx, initial, t), cov
+
+    def changed_velocity_between(self, t0: float, t1: float) -> list[str]:
+        ctx = self.ctx
+        return [n.name for n in ctx.graph.nodes.values() if n.name in ctx.done and n.kind in IMPULSIVE
+                and n.et is not None and t0 < n.et < t1]
+
+    def star(self, name: str) -> np.ndarray:
+        st = next((s for s in self.ctx.scenario.stars if s.name == name), None)
+        if st is None:
+            raise LawFailure(f"law {self.params.plugin}: no star '{name}' is declared")
+        return star_direction(st.ra, st.dec)
 
 
-def _convex(ctx: RunContext, e: MidcourseEvent, x: np.ndarray, out: dict[str, Any],
-            ) -> tuple[np.ndarray, list[tuple[float, np.ndarray]]]:
-    """The convex multi-impulse correction (stdlib/convex.py): the first impulse now, the others at
-    their epochs; reports every impulse and the single-impulse ΔV it is no worse than."""
-    p, v = e.law, ctx.vehicle
-    aim = _aim(ctx, e.target)
-    c = flyby_context(ctx, e)
-    names = list(aim)
-    tol = np.array([p.tolerance / 1000.0 if n == "inclination" else p.tolerance for n in names])
-    times = [v.et + k * p.spacing for k in range(p.impulses)]
-
-    def final(t_k: float, x_k: np.ndarray) -> np.ndarray:
-        return c.problem(ctx.propagator, t_k, x_k, aim).residual(np.zeros(3))
-
-    seq = convex.ImpulseSequence(ctx.propagator, v.et, x, times, final)
+def solve_law(ctx: RunContext, e: MidcourseEvent, x: np.ndarray, policy: guidance.LinearPolicy | None,
+              ) -> guidance_laws.Solution:
+    """The event's law, found in the catalogue by name, solved from the state x."""
+    spec = catalog.spec("law", e.law.plugin)
     try:
-        res = convex.correct_multi_impulse(seq, tol, trust_radius=p.trust_radius)
-    except (PropagationError, ValueError, np.linalg.LinAlgError) as exc:
-        raise Failure(f"midcourse '{e.name}' (convex_multi_impulse): {exc}", v.et, e.name) from None
-    out["converged"] = bool(res.converged)
-    if not res.converged:
-        out["reason"] = res.reason or "the nonlinear miss is out of tolerance"
-        raise Failure(f"midcourse '{e.name}' (convex_multi_impulse) did not converge: {out['reason']}", v.et, e.name)
-    out["impulses"] = [{"utc": et_to_iso(t), "dv_m_s": float(np.linalg.norm(d) * 1e3)}
-                       for t, d in zip(res.times, res.dvs, strict=True)]
-    out["total_dv_m_s"] = float(res.total * 1e3)
-    out["iterations"] = int(res.iterations)
-    return np.asarray(res.dvs[0], dtype=float), [(float(t), np.asarray(d, dtype=float))
-                                                 for t, d in zip(res.times[1:], res.dvs[1:], strict=True)]
+        return catalog.load(spec)(LawRequest(ctx, e, x, policy))
+    except LawFailure as exc:
+        raise Failure(str(exc), ctx.vehicle.et, e.name) from None
 
 
 def linear_policy(ctx: RunContext, e: MidcourseEvent, kind: str, x: np.ndarray) -> guidance.LinearPolicy:
     """Γ and η of FTA, 2VBP or 3VBP about the state x at the event (STMs of the mission's propagator)."""
     v, prop, t = ctx.vehicle, ctx.propagator, e.target
-    body_state = lambda b, tt: np.zeros(6) if b == prop.center else ctx.env.state(b, prop.center, tt)  # noqa: E731
     if kind == "3vbp":
         targets = guidance.soi_targets(prop, v.et, t.body, max_duration=ctx.scenario.mission.max_duration,
                                        mu=ctx.env.gm(t.body), soi=ctx.env.soi(t.body),
-                                       pole=_pole(ctx, t, v.et, e.pole), body_state=body_state)
+                                       pole=_pole(ctx, t, v.et, e.pole), body_state=ctx.body_state)
         return guidance.three_vbp_policy(targets, x)
     arc, rel = _arrival(ctx, e, kind, x, stm=True)
     if kind == "fta":
         return guidance.fta_policy(arc.stm)
     m = guidance.bplane_partials(rel, ctx.env.gm(t.body), _pole(ctx, t, arc.t1, e.pole), "exact")
     return guidance.two_vbp_policy(m, arc.stm)
+
+
+def equivalent_policy(ctx: RunContext, e: MidcourseEvent, x: np.ndarray) -> guidance.LinearPolicy:
+    """The linear policy of the event's law (its `equivalent`) about the state x."""
+    return linear_policy(ctx, e, catalog.spec("law", e.law.plugin).equivalent, x)
 
 
 def _arrival(ctx: RunContext, e: MidcourseEvent, kind: str, x: np.ndarray, stm: bool = False) -> tuple[Any, np.ndarray]:
@@ -168,39 +184,29 @@ def handle_midcourse(ctx: RunContext, node: Node) -> dict[str, Any]:
     e: MidcourseEvent = node.event  # type: ignore[assignment]
     v, nav, sample = ctx.vehicle, ctx.nav, ctx.sample
     name = e.law.plugin
+    spec = catalog.spec("law", name)
     x_law = v.x if sample is None else v.x + sample.dx_hat[:6]  # the estimate in SIMUL
-    kind = LINEAR.get(name) or EQUIVALENT.get(name, "3vbp")
-    policy = linear_policy(ctx, e, kind, v.x) if (name in LINEAR or nav is not None) else None
+    kind = spec.equivalent
+    policy = linear_policy(ctx, e, kind, v.x) if (spec.linear or nav is not None) else None
+    sol = solve_law(ctx, e, x_law, policy)
     out: dict[str, Any] = {"law": name}
-    if name in LINEAR:
-        dv = policy.dv(sample.reference_deviations(v.x)[1]) if sample is not None else np.zeros(3)
-    elif name == "fixed_angle":  # TN D-6461's onboard rule (handlers/fixed_angle.py)
-        out.update(fixed_angle_correction(ctx, e))
-        dv = np.array(out.pop("dv_km_s"))
-    elif name == "fixed_angle_approach":  # TN D-6461's approach guidance (handlers/fixed_angle.py)
-        out.update(fixed_angle_approach_correction(ctx, e))
-        dv = np.array(out.pop("dv_km_s"))
-    elif name == "convex_multi_impulse":
-        dv, later = _convex(ctx, e, x_law, out)
-        if not e.compute_only:  # the later impulses: burns the midcourse schedules
-            sc = ctx.scenario.vehicle(e.vehicle)
-            for k, (t_k, dv_k) in enumerate(later, start=2):
-                if np.linalg.norm(dv_k) >= NEGLIGIBLE_DV:
-                    schedule_burn(ctx, node, f"impulse_{k}", t_k, dv_k, isp=engine_isp(sc, e.engine), attitude=name)
-    else:
-        corr = nonlinear_law(ctx, e).correct(ctx.propagator, v.et, x_law, flyby_context(ctx, e))
-        out["converged"] = bool(corr.converged)
-        if not corr.converged:
-            out["reason"] = corr.reason
-            if e.compute_only:
-                return out
-            raise Failure(f"midcourse '{e.name}' ({name}) did not converge: {corr.reason}", v.et, e.name)
-        dv = np.asarray(corr.dv, dtype=float)
-        if corr.t > v.et + 1e-6:  # the law chose a later ignition (fixed attitude): execute then
-            sc = ctx.scenario.vehicle(e.vehicle)
-            schedule_burn(ctx, node, "execute", corr.t, dv, isp=engine_isp(sc, e.engine), attitude=name)
-            return {**out, "dv_km_s": [float(c) for c in dv], "dv_m_s": float(np.linalg.norm(dv) * 1e3),
-                    "executed": False, "ignition_delay_s": corr.t - v.et}
+    if sol.converged is not None:
+        out["converged"] = sol.converged
+    out.update(sol.report)
+    if sol.converged is False:
+        out["reason"] = sol.reason
+        if e.compute_only:
+            return out
+        raise Failure(f"midcourse '{e.name}' ({name}) did not converge: {sol.reason}", v.et, e.name)
+    dv = np.asarray(sol.dv, dtype=float)
+    sc = ctx.scenario.vehicle(e.vehicle)
+    if not e.compute_only:  # further impulses of a multi-impulse law: burns the midcourse schedules
+        for label, t_k, dv_k in sol.later:
+            schedule_burn(ctx, node, label, t_k, dv_k, isp=engine_isp(sc, e.engine), attitude=name)
+    if sol.t is not None:  # the law chose a later ignition (fixed attitude): execute then
+        schedule_burn(ctx, node, "execute", sol.t, dv, isp=engine_isp(sc, e.engine), attitude=name)
+        return {**out, "dv_km_s": [float(c) for c in dv], "dv_m_s": float(np.linalg.norm(dv) * 1e3),
+                "executed": False, "ignition_delay_s": sol.t - v.et}
     dv_bias = np.zeros(3)
     if e.aimpoint is not None:
         bias, out["aimpoint"] = _aimpoint(ctx, e, policy, kind)
@@ -211,7 +217,7 @@ def handle_midcourse(ctx: RunContext, node: Node) -> dict[str, Any]:
     if policy_note:
         out["policy"] = policy_note
     if nav is not None and nav.started and policy is not None:
-        out.update(_covariance(ctx, e, policy, dv if name not in LINEAR else dv_bias))
+        out.update(_covariance(ctx, e, policy, dv if not spec.linear else dv_bias))
     if e.compute_only or (policy_note and policy_note.startswith("skipped")):
         out.update(dv_km_s=[float(c) for c in dv], dv_m_s=float(np.linalg.norm(dv) * 1e3), executed=False)
         return out
@@ -219,7 +225,6 @@ def handle_midcourse(ctx: RunContext, node: Node) -> dict[str, Any]:
         return {**out, **_later(ctx, node, e, dv)}
     if sample is not None:
         out.update(_simulate(ctx, e, policy, dv))
-    sc = ctx.scenario.vehicle(e.vehicle)
     out.update(apply_impulse(ctx, dv, isp=engine_isp(sc, e.engine), engine=engine_model(sc, e.engine)))
     if sample is not None:  # (7.6)-(7.7): the nominal re-targeted to the estimate, δX̂ = 0
         v.x = v.x + sample.retargeted()
@@ -306,7 +311,7 @@ def _covariance(ctx: RunContext, e: MidcourseEvent, policy: guidance.LinearPolic
     q_a[3:6, 3:6] = g.q_tilde
     nav.filter.add(q_a)  # (7.13): P_K+ = P_K + diag(0, Q~)
     nav.p_control = estimation.symmetrize(nav.knowledge()).copy()  # (7.16): P_C+ = P_K+
-    quantities = QUANTITIES[policy.name]
+    quantities = guidance.QUANTITIES[policy.name]
     return {"dv_stat_m_s": g.statistical.rho * 1e3, "sigma_dv_m_s": g.statistical.sigma * 1e3,
             "policy_linear": policy.name,
             "target_covariance": {"quantities": list(quantities), "before": _spread(g.w_minus, quantities),
@@ -332,7 +337,7 @@ def _simulate(ctx: RunContext, e: MidcourseEvent, policy: guidance.LinearPolicy 
     ddv = sample_execution_errors(dv, ddv_model, sample.rng) if ddv_model is not None and np.any(dv) else np.zeros(3)
     sg = guidance.simul_guidance(policy, dx_actual, dx_estimate, ddv)
     sample.pending_ddv = ddv  # the same execution error is applied to the actual impulse
-    names = QUANTITIES[policy.name]
+    names = guidance.QUANTITIES[policy.name]
     return {"dv_perfect_m_s": float(np.linalg.norm(sg.dv_perfect) * 1e3),
             "dv_nav_error_m_s": float(np.linalg.norm(sg.dv_nav_error) * 1e3),
             "target_errors": {grp: {n: float(val) for n, val in zip(names, vec, strict=True)}

@@ -110,7 +110,7 @@ def _minis(ctx: RunContext, e: ProbeReleaseEvent, name: str, mass: float, body: 
         prop, v.et, v.x, body, [tuple(s) for s in e.sites], r_entry,
         site_frame=frames.body_equatorial(body, v.et) if body in frames.IAU_ROTATION else np.eye(3),
         mu=ctx.env.gm(body), pole=bplane.ecliptic_pole_icrf(),
-        body_state=lambda b, t: np.zeros(6) if b == prop.center else ctx.env.state(b, prop.center, t))
+        body_state=ctx.body_state)
     try:
         found = target_miniprobes(problem)
     except ValueError as err:  # e.g. an approach that is not a hyperbola about the body (no B-plane)

@@ -61,7 +61,7 @@ def flyby_problem(ctx: RunContext, target: Target, control: str, pole: str = "ec
         prop, v.et, v.x, body, want, control=CONTROLS[control],
         max_duration=None if {"t_ca", "t_si"} & set(want) else ctx.scenario.mission.max_duration,
         mu=ctx.env.gm(body), soi=ctx.env.soi(body), pole=k, equator_pole=frames.pole(body, v.et),
-        body_state=lambda b, t: np.zeros(6) if b == prop.center else ctx.env.state(b, prop.center, t),
+        body_state=ctx.body_state,
         stop_at="ca" if target.evaluate_at == "closest_approach" else "soi",
     )
 

@@ -1,4 +1,4 @@
-"""`law fixed_angle` and `law fixed_angle_approach` of the `midcourse` event: NASA TN D-6461's
+"""The laws `fixed_angle` and `fixed_angle_approach` flown: NASA TN D-6461's
 fixed-angle onboard translunar midcourse and its approach guidance (fixed-angle-guidance.md §3, §4;
 the numerics are stdlib/fixed_angle.py).
 
@@ -21,7 +21,7 @@ The midcourse (`fixed_angle_correction`):
   after the fixed-angle ΔV, and that ΔV's perilune-radius error; and the calibration ensemble
   flown to the target body uncorrected, fixed-angle corrected and exactly corrected (the
   perilune-radius errors of the TN's fig. 3, before approach guidance). Its calibration and Δr
-  stay in ctx.law_state for a later approach maneuver.
+  stay in the request's memory for a later approach maneuver.
 
 The approach (`fixed_angle_approach_correction`):
 - The nominal is again the coast from the initial state; r_p,n is the target's r_ca, else the
@@ -52,45 +52,38 @@ from typing import Any
 
 import numpy as np
 
-from mis.interpreter.run.context import Failure, RunContext
-from mis.interpreter.run.handlers.basic import initial_state
-from mis.interpreter.frontend.model.scenario import InitialEvent, MidcourseEvent
 from mis.stdlib import fixed_angle
 from mis.stdlib.guidance import fta_policy
-from mis.stdlib.measurements import star_direction
+from mis.stdlib.guidance_laws import LawFailure, Request
 from mis.stdlib.propagators.base import EventSpec
 
 HOUR = 3600.0
-# kinds whose events change the velocity: back-propagating across one would not give the fix
-IMPULSIVE = ("maneuver", "midcourse", "burn", "targeting", "trim")
 
 
-def fixed_angle_correction(ctx: RunContext, e: MidcourseEvent) -> dict[str, Any]:
+def fixed_angle_correction(req: Request) -> dict[str, Any]:
     """The fixed-angle ΔV (km/s, ICRF, under "dv_km_s") at the midcourse and what to report."""
-    p, v, prop = e.law, ctx.vehicle, ctx.propagator
-    initial = _initial_event(ctx, e)
-    t_inj = ctx.graph.nodes[initial.name].et
-    x_inj = initial_state(ctx, initial, t_inj)
-    t_fix, t_burn = t_inj + p.fix_time, v.et
+    p, prop = req.params, req.propagator
+    initial = req.initial()
+    _, t_inj, x_inj, _ = initial
+    t_fix, t_burn = t_inj + p.fix_time, req.et
     if t_fix > t_burn + 1e-6:
-        raise Failure(f"law fixed_angle: the position fix (fix_time T + {p.fix_time / HOUR:.6g} h) is after "
+        raise LawFailure(f"law fixed_angle: the position fix (fix_time T + {p.fix_time / HOUR:.6g} h) is after "
                       f"the midcourse at T + {(t_burn - t_inj) / HOUR:.6g} h; the range must be measured "
-                      "before it", v.et, e.name)
+                      "before it")
     if p.samples <= p.degree + 1:
-        raise Failure(f"law fixed_angle: {p.samples} samples cannot fair a degree-{p.degree} gain", v.et,
-                      e.name)
+        raise LawFailure(f"law fixed_angle: {p.samples} samples cannot fair a degree-{p.degree} gain")
     t_fix = min(t_fix, t_burn)
-    t_aim = _aim_time(ctx, e, t_inj, x_inj)
+    t_aim = _aim_time(req, t_inj, x_inj)
     if t_aim <= t_burn:
-        raise Failure(f"law fixed_angle: the aim point (T + {(t_aim - t_inj) / HOUR:.6g} h) is not after the "
-                      f"midcourse (T + {(t_burn - t_inj) / HOUR:.6g} h)", v.et, e.name)
-    deviations = _deviations(ctx, e, initial)
+        raise LawFailure(f"law fixed_angle: the aim point (T + {(t_aim - t_inj) / HOUR:.6g} h) is not after the "
+                      f"midcourse (T + {(t_burn - t_inj) / HOUR:.6g} h)")
+    deviations = _deviations(req, initial)
     cal = fixed_angle.calibrate_midcourse(prop, t_inj, x_inj, deviations, t_fix, t_burn, t_aim, p.degree)
-    x_now = v.x if ctx.sample is None else ctx.sample.x_actual
-    r_fix = float(np.linalg.norm(_state_at_fix(ctx, e, t_fix, x_now)[:3]))
+    x_now = req.x_actual
+    r_fix = float(np.linalg.norm(_state_at_fix(req, t_fix, x_now)[:3]))
     noise = 0.0
-    if ctx.sample is not None and p.range_sigma > 0.0:
-        noise = float(ctx.sample.rng.normal(0.0, p.range_sigma))
+    if req.rng is not None and p.range_sigma > 0.0:
+        noise = float(req.rng.normal(0.0, p.range_sigma))
     r_m = r_fix + noise
     dv = fixed_angle.fixed_angle_midcourse(cal, r_m)  # [M7]
     dr = r_m - cal.r_fix_nominal
@@ -103,68 +96,53 @@ def fixed_angle_correction(ctx: RunContext, e: MidcourseEvent) -> dict[str, Any]
         "t_fix_h": (t_fix - t_inj) / HOUR, "t_aim_h": (t_aim - t_inj) / HOUR,
         "calibration": _calibration_record(p, cal),
     }
-    if ctx.sample is not None:
+    if req.rng is not None:
         out["range_noise_km"] = noise
-    out.update(_vehicle(ctx, e, cal, x_inj, t_inj, x_now, dv))
-    out["ensemble"] = _ensemble(ctx, e, cal, x_inj, t_inj, deviations)
-    ctx.law_state[e.name] = {"law": "fixed_angle", "vehicle": v.name, "t": t_burn, "calibration": cal,
+    out.update(_vehicle(req, cal, x_inj, t_inj, x_now, dv))
+    out["ensemble"] = _ensemble(req, cal, x_inj, t_inj, deviations)
+    req.memory[req.event] = {"law": "fixed_angle", "vehicle": req.vehicle, "t": t_burn, "calibration": cal,
                              "deviations": deviations, "t_inj": t_inj, "x_inj": x_inj, "dr_km": dr}
     return out
 
 
-def _initial_event(ctx: RunContext, e: MidcourseEvent) -> InitialEvent:
-    """The latest initial state of the vehicle before the midcourse (its injection)."""
-    found = [(n.et, n.event) for n in ctx.graph.nodes.values()
-             if n.kind == "initial" and n.et is not None and n.et <= ctx.vehicle.et
-             and (n.event.vehicle or ctx.vehicle.name) == (e.vehicle or ctx.vehicle.name)]
-    if not found:
-        raise Failure(f"law {e.law.plugin} needs the vehicle's initial state (its injection)", ctx.vehicle.et,
-                      e.name)
-    return max(found, key=lambda f: f[0])[1]
-
-
-def _aim_time(ctx: RunContext, e: MidcourseEvent, t_inj: float, x_inj: np.ndarray) -> float:
+def _aim_time(req: Request, t_inj: float, x_inj: np.ndarray) -> float:
     """T_S: `aim_time`, or the nominal's closest approach to (SOI entry of) the target body."""
-    p = e.law
+    p = req.params
     if p.aim == "time":
         if p.aim_time <= 0.0:
-            raise Failure("law fixed_angle: `aim time` needs `aim_time` (T_S from the initial state)",
-                          ctx.vehicle.et, e.name)
+            raise LawFailure("law fixed_angle: `aim time` needs `aim_time` (T_S from the initial state)")
         return t_inj + p.aim_time
-    body = e.target.body
-    arc = ctx.propagator.propagate(t_inj, x_inj, t_inj + ctx.scenario.mission.max_duration,
+    body = req.target.body
+    arc = req.propagator.propagate(t_inj, x_inj, t_inj + req.max_duration,
                                    events=[EventSpec(p.aim, body, terminal=True)])
     if arc.stopped_by is None or arc.stopped_by.spec.kind != p.aim:
-        raise Failure(f"law fixed_angle: the nominal from the initial state does not reach {p.aim}({body})",
-                      ctx.vehicle.et, e.name)
+        raise LawFailure(f"law fixed_angle: the nominal from the initial state does not reach {p.aim}({body})")
     return arc.t1
 
 
-def _deviations(ctx: RunContext, e: MidcourseEvent, initial: InitialEvent) -> np.ndarray:
+def _deviations(req: Request, initial: tuple) -> np.ndarray:
     """The calibration ensemble's injection deviations (n x 6), from the law's own seed."""
-    p = e.law
+    p = req.params
     rng = np.random.default_rng(np.random.SeedSequence(p.seed, spawn_key=(6461,)))  # apart from the samples'
     if p.dispersion == "covariance":
-        if initial.covariance is None:
-            raise Failure("law fixed_angle: `dispersion covariance` needs the covariance of "
-                          f"'{initial.name}'", ctx.vehicle.et, e.name)
-        return rng.multivariate_normal(np.zeros(6), np.array(initial.covariance.matrix())[:6, :6], p.samples)
+        name, _, _, covariance = initial
+        if covariance is None:
+            raise LawFailure(f"law fixed_angle: `dispersion covariance` needs the covariance of '{name}'")
+        return rng.multivariate_normal(np.zeros(6), np.asarray(covariance)[:6, :6], p.samples)
     return np.hstack([rng.normal(size=(p.samples, 3)) * p.sigma_position,
                       rng.normal(size=(p.samples, 3)) * p.sigma_velocity])
 
 
-def _state_at_fix(ctx: RunContext, e: MidcourseEvent, t_fix: float, x_now: np.ndarray) -> np.ndarray:
+def _state_at_fix(req: Request, t_fix: float, x_now: np.ndarray) -> np.ndarray:
     """The (actual) state at T_pf, by propagating the state at the midcourse back to it."""
-    v = ctx.vehicle
-    if t_fix >= v.et:
+    if t_fix >= req.et:
         return x_now
-    between = [n.name for n in ctx.graph.nodes.values() if n.name in ctx.done and n.kind in IMPULSIVE
-               and n.et is not None and t_fix < n.et < v.et]
+    between = req.changed_velocity_between(t_fix, req.et)
     if between:
-        raise Failure(f"law fixed_angle: {', '.join(between)} changed the velocity between the position fix "
-                      "and the midcourse; put the fix after it", v.et, e.name)
-    prop = ctx.propagator if ctx.sample is None else ctx.sample.actual_propagator
-    return prop.propagate(v.et, x_now, t_fix).x1
+        raise LawFailure(f"law fixed_angle: {', '.join(between)} changed the velocity between the position "
+                         "fix and the midcourse; put the fix after it")
+    prop = req.actual_propagator
+    return prop.propagate(req.et, x_now, t_fix).x1
 
 
 def _calibration_record(p: Any, cal: fixed_angle.MidcourseCalibration) -> dict[str, Any]:
@@ -185,48 +163,48 @@ def _coast(prop: Any, t0: float, x0: np.ndarray, times: tuple[float, ...]) -> np
     return x
 
 
-def _exact(ctx: RunContext, cal: fixed_angle.MidcourseCalibration, x_inj: np.ndarray,
+def _exact(req: Request, cal: fixed_angle.MidcourseCalibration, x_inj: np.ndarray,
            t_inj: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """The nominal at T_F, FTA's Γ (guidance.fta_policy) and Φ2 of T_F -> T_S, the nominal at T_S."""
-    prop = ctx.propagator
+    prop = req.propagator
     burn_n = _coast(prop, t_inj, x_inj, (cal.t_fix, cal.t_burn))
     arc = prop.propagate(cal.t_burn, burn_n, cal.t_aim, stm=True)
     gamma = fta_policy(arc.stm).gamma
     return burn_n, gamma, arc.stm[:3, 3:], arc.x1
 
 
-def _vehicle(ctx: RunContext, e: MidcourseEvent, cal: fixed_angle.MidcourseCalibration, x_inj: np.ndarray,
+def _vehicle(req: Request, cal: fixed_angle.MidcourseCalibration, x_inj: np.ndarray,
              t_inj: float, x_now: np.ndarray, dv: np.ndarray) -> dict[str, Any]:
     """The exact FTA impulse of the vehicle's deviation (the law's upper bound of accuracy) and, to
     first order (Φ2), the aim-point miss left uncorrected and by the fixed-angle ΔV, and the
     perilune-radius error the fixed-angle ΔV leaves (aim at closest approach: δr_p ≈ r̂_p · δr,
     as ∂r_p/∂v = 0 at periapsis)."""
-    burn_n, gamma, phi2, aim_n = _exact(ctx, cal, x_inj, t_inj)
+    burn_n, gamma, phi2, aim_n = _exact(req, cal, x_inj, t_inj)
     dv_exact = gamma @ (x_now - burn_n)
     left = phi2 @ (dv - dv_exact)  # the aim-point deviation after the fixed-angle impulse
     predicted: dict[str, Any] = {"aim_miss_km": {"uncorrected": float(np.linalg.norm(phi2 @ dv_exact)),
                                                  "fixed_angle": float(np.linalg.norm(left))}}
-    if e.law.aim == "closest_approach":
-        rel = ctx.shift(aim_n, cal.t_aim, ctx.propagator.center, e.target.body)
+    if req.params.aim == "closest_approach":
+        rel = req.shift(aim_n, cal.t_aim, req.propagator.center, req.target.body)
         predicted["perilune_error_km"] = float(rel[:3] @ left / np.linalg.norm(rel[:3]))
     return {"dv_exact_km_s": [float(c) for c in dv_exact],
             "dv_exact_m_s": float(np.linalg.norm(dv_exact) * 1e3),
             "approximation_error_m_s": float(np.linalg.norm(dv - dv_exact) * 1e3), "predicted": predicted}
 
 
-def _ensemble(ctx: RunContext, e: MidcourseEvent, cal: fixed_angle.MidcourseCalibration, x_inj: np.ndarray,
+def _ensemble(req: Request, cal: fixed_angle.MidcourseCalibration, x_inj: np.ndarray,
               t_inj: float, deviations: np.ndarray) -> dict[str, Any]:
     """The preflight Monte Carlo flown (TN fig. 3, before approach guidance): every calibration member
     from T_F to its closest approach to the target body uncorrected, with the fixed-angle ΔV g(Δr) u
     and with its exact FTA impulse; the rms and largest perilune-radius error from the nominal's."""
-    prop, body = ctx.propagator, e.target.body
-    limit = t_inj + ctx.scenario.mission.max_duration
-    mu = ctx.env.gm(body)
+    prop, body = req.propagator, req.target.body
+    limit = t_inj + req.max_duration
+    mu = req.gm(body)
 
     def perilune(x: np.ndarray) -> tuple[float, bool]:
         arc = prop.propagate(cal.t_burn, x, limit, events=[EventSpec("closest_approach", body,
                                                                        terminal=True)])
-        rel = ctx.shift(arc.x1, arc.t1, prop.center, body)
+        rel = req.shift(arc.x1, arc.t1, prop.center, body)
         if arc.stopped_by is not None and arc.stopped_by.spec.kind == "closest_approach":
             return float(np.linalg.norm(rel[:3])), False
         return fixed_angle.perilune(rel, mu)[0], True  # an impact: the periapsis of its conic there
@@ -269,51 +247,43 @@ class _Nominal:
     limit: float  # the end of a search for a member's closest approach
 
 
-def fixed_angle_approach_correction(ctx: RunContext, e: MidcourseEvent) -> dict[str, Any]:
+def fixed_angle_approach_correction(req: Request) -> dict[str, Any]:
     """TN D-6461's approach maneuver (km/s, ICRF, under "dv_km_s") at the midcourse and what to report."""
-    initial = _initial_event(ctx, e)
-    t_inj = ctx.graph.nodes[initial.name].et
-    nom = _approach_nominal(ctx, e, t_inj, initial_state(ctx, initial, t_inj))
-    star = _star(ctx, e)
-    if e.law.correction == "second":
-        return _second_correction(ctx, e, nom, star)
-    return _first_correction(ctx, e, nom, star, initial)
+    initial = req.initial()
+    nom = _approach_nominal(req, initial[1], initial[2])
+    star = req.star(req.params.star)
+    if req.params.correction == "second":
+        return _second_correction(req, nom, star)
+    return _first_correction(req, nom, star, initial)
 
 
-def _approach_nominal(ctx: RunContext, e: MidcourseEvent, t_inj: float, x_inj: np.ndarray) -> _Nominal:
+def _approach_nominal(req: Request, t_inj: float, x_inj: np.ndarray) -> _Nominal:
     """The nominal's (first) closest approach to the target body, which the maneuver must precede."""
-    body, t = e.target.body, ctx.vehicle.et
-    limit = t_inj + ctx.scenario.mission.max_duration
-    t_p, r_p, v_p, reached = _flown_perilune(ctx, body, t_inj, x_inj, limit)
+    body, t = req.target.body, req.et
+    limit = t_inj + req.max_duration
+    t_p, r_p, v_p, reached = _flown_perilune(req, body, t_inj, x_inj, limit)
     if not reached:
-        raise Failure(f"law {e.law.plugin}: the nominal from the initial state does not reach "
-                      f"closest_approach({body})", t, e.name)
-    x = _coast(ctx.propagator, t_inj, x_inj, (t,))
+        raise LawFailure(f"law {req.params.plugin}: the nominal from the initial state does not reach "
+                      f"closest_approach({body})")
+    x = _coast(req.propagator, t_inj, x_inj, (t,))
     if t_p <= t + 1.0:
-        raise Failure(f"law {e.law.plugin}: the maneuver at T + {(t - t_inj) / HOUR:.6g} h is not before the "
-                      f"nominal perilune (T + {(t_p - t_inj) / HOUR:.6g} h)", t, e.name)
-    r_pn = e.target.r_ca if e.target.r_ca is not None else r_p
-    return _Nominal(t_inj, x_inj, t, x, ctx.shift(x, t, ctx.propagator.center, body), t_p, r_p, v_p, r_pn,
+        raise LawFailure(f"law {req.params.plugin}: the maneuver at T + {(t - t_inj) / HOUR:.6g} h is not before the "
+                      f"nominal perilune (T + {(t_p - t_inj) / HOUR:.6g} h)")
+    r_pn = req.target.r_ca if req.target.r_ca is not None else r_p
+    return _Nominal(t_inj, x_inj, t, x, req.shift(x, t, req.propagator.center, body), t_p, r_p, v_p, r_pn,
                     t_p + max(t_p - t, 86400.0))
 
 
-def _star(ctx: RunContext, e: MidcourseEvent) -> np.ndarray:
-    st = next((s for s in ctx.scenario.stars if s.name == e.law.star), None)
-    if st is None:
-        raise Failure(f"law {e.law.plugin}: no star '{e.law.star}' is declared", ctx.vehicle.et, e.name)
-    return star_direction(st.ra, st.dec)
-
-
-def _flown_perilune(ctx: RunContext, body: str, t: float, x: np.ndarray,
+def _flown_perilune(req: Request, body: str, t: float, x: np.ndarray,
                     limit: float) -> tuple[float, float, float, bool]:
     """(epoch, radius, speed) at the closest approach to `body` in the mission's propagator, and whether
     it was reached (else the periapsis of the conic where the arc stopped: an impact)."""
-    prop = ctx.propagator
+    prop = req.propagator
     arc = prop.propagate(t, x, limit, events=[EventSpec("closest_approach", body, terminal=True)])
-    rel = ctx.shift(arc.x1, arc.t1, prop.center, body)
+    rel = req.shift(arc.x1, arc.t1, prop.center, body)
     if arc.stopped_by is not None and arc.stopped_by.spec.kind == "closest_approach":
         return arc.t1, float(np.linalg.norm(rel[:3])), float(np.linalg.norm(rel[3:])), True
-    r_p, v_p, _ = fixed_angle.perilune(rel, ctx.env.gm(body))
+    r_p, v_p, _ = fixed_angle.perilune(rel, req.gm(body))
     return arc.t1, r_p, v_p, False
 
 
@@ -321,25 +291,24 @@ def _kicked(x: np.ndarray, dv: np.ndarray) -> np.ndarray:
     return np.concatenate([x[:3], x[3:] + dv])
 
 
-def _latest(ctx: RunContext, e: MidcourseEvent, law: str, correction: str | None = None,
+def _latest(req: Request, law: str, correction: str | None = None,
             ) -> tuple[str, dict[str, Any]] | None:
-    """The latest record a `law` midcourse of this vehicle left before this event (ctx.law_state)."""
-    v = ctx.vehicle
-    found = [(k, r) for k, r in ctx.law_state.items()
-             if r["law"] == law and r["vehicle"] == v.name and k != e.name and r["t"] <= v.et
+    """The latest record a `law` midcourse of this vehicle left before this event (req.memory)."""
+    found = [(k, r) for k, r in req.memory.items()
+             if r["law"] == law and r["vehicle"] == req.vehicle and k != req.event and r["t"] <= req.et
              and (correction is None or r.get("correction") == correction)]
     return found[-1] if found else None
 
 
-def _approach_members(ctx: RunContext, e: MidcourseEvent, nom: _Nominal,
-                      initial: InitialEvent) -> tuple[np.ndarray, dict[str, Any]]:
+def _approach_members(req: Request, nom: _Nominal,
+                      initial: tuple) -> tuple[np.ndarray, dict[str, Any]]:
     """The calibration members' states at the maneuver (relative to the propagator's centre)."""
-    p, prop = e.law, ctx.propagator
+    p, prop = req.params, req.propagator
     if p.dispersion == "midcourse":
-        found = _latest(ctx, e, "fixed_angle")
+        found = _latest(req, "fixed_angle")
         if found is None:
-            raise Failure(f"law {p.plugin}: `dispersion midcourse` needs a `law fixed_angle` midcourse "
-                          "before it", nom.t, e.name)
+            raise LawFailure(f"law {p.plugin}: `dispersion midcourse` needs a `law fixed_angle` midcourse "
+                          "before it")
         name, mc = found
         cal = mc["calibration"]
         members = []
@@ -350,15 +319,15 @@ def _approach_members(ctx: RunContext, e: MidcourseEvent, nom: _Nominal,
         return np.array(members), {"dispersion": "midcourse", "midcourse": name, "samples": len(members)}
     t_d = nom.t_inj + p.disperse_at
     if t_d > nom.t + 1e-6:
-        raise Failure(f"law {p.plugin}: the members are dispersed (disperse_at T + "
-                      f"{p.disperse_at / HOUR:.6g} h) after the maneuver", nom.t, e.name)
+        raise LawFailure(f"law {p.plugin}: the members are dispersed (disperse_at T + "
+                      f"{p.disperse_at / HOUR:.6g} h) after the maneuver")
     # apart from the samples' generators and the fixed-angle midcourse's
     rng = np.random.default_rng(np.random.SeedSequence(p.seed, spawn_key=(6461, 4)))
     if p.dispersion == "covariance":
-        if initial.covariance is None:
-            raise Failure(f"law {p.plugin}: `dispersion covariance` needs the covariance of '{initial.name}'",
-                          nom.t, e.name)
-        dev = rng.multivariate_normal(np.zeros(6), np.array(initial.covariance.matrix())[:6, :6], p.samples)
+        name, _, _, covariance = initial
+        if covariance is None:
+            raise LawFailure(f"law {p.plugin}: `dispersion covariance` needs the covariance of '{name}'")
+        dev = rng.multivariate_normal(np.zeros(6), np.asarray(covariance)[:6, :6], p.samples)
     else:
         dev = np.hstack([rng.normal(size=(p.samples, 3)) * p.sigma_position,
                          rng.normal(size=(p.samples, 3)) * p.sigma_velocity])
@@ -368,18 +337,18 @@ def _approach_members(ctx: RunContext, e: MidcourseEvent, nom: _Nominal,
                                "disperse_at_h": p.disperse_at / HOUR}
 
 
-def _measure(ctx: RunContext, e: MidcourseEvent, rel: np.ndarray, star: np.ndarray,
+def _measure(req: Request, rel: np.ndarray, star: np.ndarray,
              ) -> tuple[float, float | None, dict[str, Any]]:
     """The star-to-body angle (and, with measure_range, the range) of the vehicle: its actual state plus
     noise from the sample's generator in simulate mode, else its own state."""
-    p = e.law
+    p = req.params
     theta, r_l = fixed_angle.star_angle(rel, star), float(np.linalg.norm(rel[:3]))
     noise: dict[str, Any] = {}
-    if ctx.sample is not None and p.angle_sigma > 0.0:
-        n = float(ctx.sample.rng.normal(0.0, p.angle_sigma))
+    if req.rng is not None and p.angle_sigma > 0.0:
+        n = float(req.rng.normal(0.0, p.angle_sigma))
         theta, noise["angle_noise_arcsec"] = theta + n, math.degrees(n) * 3600.0
-    if ctx.sample is not None and p.measure_range and p.range_sigma > 0.0:
-        n = float(ctx.sample.rng.normal(0.0, p.range_sigma))
+    if req.rng is not None and p.measure_range and p.range_sigma > 0.0:
+        n = float(req.rng.normal(0.0, p.range_sigma))
         r_l, noise["range_noise_km"] = r_l + n, n
     return theta, (r_l if p.measure_range else None), noise
 
@@ -393,46 +362,45 @@ def _deviation(nom_rel: np.ndarray, rel: np.ndarray, star: np.ndarray, far: bool
     return fixed_angle.star_deviation(float(np.linalg.norm(rel[:3])), th, r_ln, th_n)
 
 
-def _vehicle_state(ctx: RunContext, body: str) -> tuple[np.ndarray, np.ndarray]:
+def _vehicle_state(req: Request, body: str) -> tuple[np.ndarray, np.ndarray]:
     """The state the onboard rule measures (the actual one in simulate mode) and it relative to `body`."""
-    v = ctx.vehicle
-    x = v.x if ctx.sample is None else ctx.sample.x_actual
-    return x, ctx.shift(x, v.et, ctx.propagator.center, body)
+    x = req.x_actual
+    return x, req.shift(x, req.et, req.propagator.center, body)
 
 
-def _first_correction(ctx: RunContext, e: MidcourseEvent, nom: _Nominal, star: np.ndarray,
-                      initial: InitialEvent) -> dict[str, Any]:
+def _first_correction(req: Request, nom: _Nominal, star: np.ndarray,
+                      initial: tuple) -> dict[str, Any]:
     """§4.2-4.3: calibrate r_p(D), V_p(D) on the members, then [A3]-[A4] from the vehicle's D."""
-    p, body, v = e.law, e.target.body, ctx.vehicle
-    mu, center = ctx.env.gm(body), ctx.propagator.center
-    members, source = _approach_members(ctx, e, nom, initial)
-    flown = [_flown_perilune(ctx, body, nom.t, x, nom.limit) for x in members]
-    rel = np.array([ctx.shift(x, nom.t, center, body) for x in members])
+    p, body = req.params, req.target.body
+    mu, center = req.gm(body), req.propagator.center
+    members, source = _approach_members(req, nom, initial)
+    flown = [_flown_perilune(req, body, nom.t, x, nom.limit) for x in members]
+    rel = np.array([req.shift(x, nom.t, center, body) for x in members])
     cal = fixed_angle.calibrate_approach(nom.rel, rel, star, mu, nom.r_pn, getattr(p, "lambda"), p.degree,
                                          far=not p.measure_range, perilunes=[f[1:3] for f in flown])
-    x_now, rel_now = _vehicle_state(ctx, body)
-    theta, r_l, noise = _measure(ctx, e, rel_now, star)
-    fold = _fold(ctx, e, cal) if p.fold else {"dv_add_m_s": 0.0}
-    man = _onboard(ctx, e, cal, theta, r_l, fold["dv_add_m_s"] * 1e-3)
+    x_now, rel_now = _vehicle_state(req, body)
+    theta, r_l, noise = _measure(req, rel_now, star)
+    fold = _fold(req, cal) if p.fold else {"dv_add_m_s": 0.0}
+    man = _onboard(req, cal, theta, r_l, fold["dv_add_m_s"] * 1e-3)
     member_dv = np.array([_member_dv(cal, x, star, p.measure_range) for x in rel])
-    ctx.law_state[e.name] = {"law": p.plugin, "correction": "first", "vehicle": v.name, "t": nom.t,
+    req.memory[req.event] = {"law": p.plugin, "correction": "first", "vehicle": req.vehicle, "t": nom.t,
                              "d": man.d, "calibration": cal, "members": members, "member_dv": member_dv}
     out: dict[str, Any] = {"dv_km_s": [float(c) for c in man.dv], "correction": "first", "d_km": man.d,
                            **_geometry(cal, man, theta, r_l, nom), **noise,
                            "calibration": {**source, **_fit_record(cal, p, flown)}}
     if p.fold:
         out["fold"] = fold
-    out.update(_outcome(ctx, e, nom, x_now, cal.direction, man.magnitude, man.r_p))
-    out["ensemble"] = _approach_ensemble(ctx, body, nom, members, flown, member_dv)
+    out.update(_outcome(req, nom, x_now, cal.direction, man.magnitude, man.r_p))
+    out["ensemble"] = _approach_ensemble(req, body, nom, members, flown, member_dv)
     return out
 
 
-def _onboard(ctx: RunContext, e: MidcourseEvent, cal: fixed_angle.ApproachCalibration, theta: float,
+def _onboard(req: Request, cal: fixed_angle.ApproachCalibration, theta: float,
              r_l: float | None, dv_add: float) -> fixed_angle.ApproachManeuver:
     try:
         return fixed_angle.approach_maneuver(cal, theta, r_l, dv_add)
     except ValueError as exc:
-        raise Failure(f"law {e.law.plugin}: {exc}", ctx.vehicle.et, e.name) from None
+        raise LawFailure(f"law {req.params.plugin}: {exc}") from None
 
 
 def _member_dv(cal: fixed_angle.ApproachCalibration, rel: np.ndarray, star: np.ndarray,
@@ -478,31 +446,31 @@ def _fit_record(cal: fixed_angle.ApproachCalibration, p: Any, flown: list) -> di
             "star_out_of_plane_deg": math.degrees(math.asin(float(cal.star @ w) / float(np.linalg.norm(w))))}
 
 
-def _fold(ctx: RunContext, e: MidcourseEvent, cal: fixed_angle.ApproachCalibration) -> dict[str, Any]:
+def _fold(req: Request, cal: fixed_angle.ApproachCalibration) -> dict[str, Any]:
     """[M8]-[M9]: ΔV_add = (Δr_p/Δr_T,pf)(∂ΔV/∂r_p) Δr_T,pf, ∂ΔV/∂r_p along the fixed direction on the
     nominal's conic (signed; eq. (3) approximates its magnitude), Δr_T,pf the fixed-angle midcourse's."""
-    found = _latest(ctx, e, "fixed_angle")
+    found = _latest(req, "fixed_angle")
     if found is None:
-        raise Failure(f"law {e.law.plugin}: `fold` needs a `law fixed_angle` midcourse before it (its "
-                      "Δr_T,pf)", ctx.vehicle.et, e.name)
+        raise LawFailure(f"law {req.params.plugin}: `fold` needs a `law fixed_angle` midcourse before it (its "
+                      "Δr_T,pf)")
     h = 1e-6  # km/s
     rp = [fixed_angle.perilune(_kicked(cal.x_nominal, m * cal.direction), cal.mu)[0] for m in (h, -h)]
     ddv_drp = 2.0 * h / (rp[0] - rp[1])
     dr = found[1]["dr_km"]
-    return {"midcourse": found[0], "dr_fix_km": dr, "fold_ratio": e.law.fold_ratio,
+    return {"midcourse": found[0], "dr_fix_km": dr, "fold_ratio": req.params.fold_ratio,
             "ddv_drp_m_s_per_km": ddv_drp * 1e3,
-            "dv_add_m_s": fixed_angle.folded_dv_add(dr, e.law.fold_ratio, ddv_drp) * 1e3}
+            "dv_add_m_s": fixed_angle.folded_dv_add(dr, req.params.fold_ratio, ddv_drp) * 1e3}
 
 
-def _dv_to_perilune(ctx: RunContext, body: str, nom: _Nominal, x: np.ndarray, u: np.ndarray,
+def _dv_to_perilune(req: Request, body: str, nom: _Nominal, x: np.ndarray, u: np.ndarray,
                     ) -> tuple[float, float]:
     """The signed ΔV along u that puts the flown perilune at r_p,n (secant, from the conic's [A3]
     value), and the flown perilune radius without it."""
-    mu = ctx.env.gm(body)
-    rel = ctx.shift(x, nom.t, ctx.propagator.center, body)
+    mu = req.gm(body)
+    rel = req.shift(x, nom.t, req.propagator.center, body)
 
     def miss(m: float) -> float:
-        return _flown_perilune(ctx, body, nom.t, _kicked(x, m * u), nom.limit)[1] - nom.r_pn
+        return _flown_perilune(req, body, nom.t, _kicked(x, m * u), nom.limit)[1] - nom.r_pn
 
     f0 = miss(0.0)
     conic = fixed_angle.perilune(rel, mu)[0]  # the conic's own perilune, offset by the flown bias
@@ -517,13 +485,13 @@ def _dv_to_perilune(ctx: RunContext, body: str, nom: _Nominal, x: np.ndarray, u:
     return m1, f0 + nom.r_pn
 
 
-def _outcome(ctx: RunContext, e: MidcourseEvent, nom: _Nominal, x_now: np.ndarray, u: np.ndarray,
+def _outcome(req: Request, nom: _Nominal, x_now: np.ndarray, u: np.ndarray,
              magnitude: float, predicted: float | None) -> dict[str, Any]:
     """The vehicle's (actual) perilune uncorrected and after the maneuver (perfectly executed), and the
     exact ΔV along the same direction (the law's upper bound of accuracy)."""
-    body = e.target.body
-    exact, r_unc = _dv_to_perilune(ctx, body, nom, x_now, u)
-    r_after = _flown_perilune(ctx, body, nom.t, _kicked(x_now, magnitude * u), nom.limit)[1]
+    body = req.target.body
+    exact, r_unc = _dv_to_perilune(req, body, nom, x_now, u)
+    r_after = _flown_perilune(req, body, nom.t, _kicked(x_now, magnitude * u), nom.limit)[1]
     perilune = {"target_km": nom.r_pn, "nominal_km": nom.r_p, "uncorrected_km": r_unc, "after_km": r_after,
                 "error_uncorrected_km": r_unc - nom.r_pn, "error_after_km": r_after - nom.r_pn}
     if predicted is not None:  # the faired r_p(D): to first order the maneuver leaves r_p - r_p(D)
@@ -533,12 +501,12 @@ def _outcome(ctx: RunContext, e: MidcourseEvent, nom: _Nominal, x_now: np.ndarra
             "dv_exact_m_s": abs(exact) * 1e3, "approximation_error_m_s": abs(magnitude - exact) * 1e3}
 
 
-def _approach_ensemble(ctx: RunContext, body: str, nom: _Nominal, members: np.ndarray, flown: list,
+def _approach_ensemble(req: Request, body: str, nom: _Nominal, members: np.ndarray, flown: list,
                        member_dv: np.ndarray) -> dict[str, Any]:
     """The calibration members flown with their own maneuvers (TN fig. 11(a)): the rms and largest
     perilune-radius error from r_p,n, uncorrected and corrected."""
     before = np.array([f[1] for f in flown]) - nom.r_pn
-    after = np.array([_flown_perilune(ctx, body, nom.t, _kicked(x, dv), nom.limit)[1]
+    after = np.array([_flown_perilune(req, body, nom.t, _kicked(x, dv), nom.limit)[1]
                       for x, dv in zip(members, member_dv, strict=True)]) - nom.r_pn
     return _errors({"uncorrected": before, "approach": after})
 
@@ -548,19 +516,19 @@ def _errors(errors: dict[str, np.ndarray]) -> dict[str, Any]:
             "perilune_error_max_km": {k: float(np.max(np.abs(v))) for k, v in errors.items()}}
 
 
-def _second_correction(ctx: RunContext, e: MidcourseEvent, nom: _Nominal, star: np.ndarray) -> dict[str, Any]:
+def _second_correction(req: Request, nom: _Nominal, star: np.ndarray) -> dict[str, Any]:
     """§4.5, onboard: ΔV_2 = g(K D_1 - D_2) [A6] along the direction normal to the nominal velocity here,
     D_1 as the first correction measured it, D_2 from this epoch's star angle (and range)."""
-    p, body = e.law, e.target.body
-    found = _latest(ctx, e, p.plugin, "first")
+    p, body = req.params, req.target.body
+    found = _latest(req, p.plugin, "first")
     if found is None:
-        raise Failure(f"law {p.plugin}: `correction second` needs a first approach correction (a "
-                      f"`law {p.plugin}` midcourse) before it", nom.t, e.name)
+        raise LawFailure(f"law {p.plugin}: `correction second` needs a first approach correction (a "
+                      f"`law {p.plugin}` midcourse) before it")
     name, first = found
     direction = fixed_angle.approach_direction(nom.rel, getattr(p, "lambda"))
-    second, calibration, ensemble = _calibrate_second(ctx, e, nom, star, first, direction)
-    x_now, rel_now = _vehicle_state(ctx, body)
-    theta, r_l, noise = _measure(ctx, e, rel_now, star)
+    second, calibration, ensemble = _calibrate_second(req, nom, star, first, direction)
+    x_now, rel_now = _vehicle_state(req, body)
+    theta, r_l, noise = _measure(req, rel_now, star)
     r_ln, th_n = float(np.linalg.norm(nom.rel[:3])), fixed_angle.star_angle(nom.rel, star)
     d_now = (fixed_angle.star_deviation_far(r_ln, theta, th_n) if r_l is None
              else fixed_angle.star_deviation(r_l, theta, r_ln, th_n))
@@ -574,27 +542,27 @@ def _second_correction(ctx: RunContext, e: MidcourseEvent, nom: _Nominal, star: 
         "t_to_perilune_h": (nom.t_p - nom.t) / HOUR, "lambda_deg": math.degrees(getattr(p, "lambda")),
         "direction_icrf": [float(c) for c in direction], "magnitude_m_s": magnitude * 1e3, **noise,
         "extrapolated": not (second.table.x[0] <= delta <= second.table.x[-1]), "calibration": calibration}
-    out.update(_outcome(ctx, e, nom, x_now, direction, magnitude, None))
+    out.update(_outcome(req, nom, x_now, direction, magnitude, None))
     out["ensemble"] = ensemble
     return out
 
 
-def _calibrate_second(ctx: RunContext, e: MidcourseEvent, nom: _Nominal, star: np.ndarray,
+def _calibrate_second(req: Request, nom: _Nominal, star: np.ndarray,
                       first: dict[str, Any], direction: np.ndarray,
                       ) -> tuple[fixed_angle.SecondCorrection, dict[str, Any], dict[str, Any]]:
     """§4.5, preflight: the first correction's members, each with its own first maneuver, flown on to this
     epoch; K from those on course (nearest r_p,n); their exact ΔV_2 along `direction` faired against δD."""
-    p, body, center = e.law, e.target.body, ctx.propagator.center
+    p, body, center = req.params, req.target.body, req.propagator.center
     cal1 = first["calibration"]
-    members = np.array([_coast(ctx.propagator, first["t"], _kicked(x, dv), (nom.t,))
+    members = np.array([_coast(req.propagator, first["t"], _kicked(x, dv), (nom.t,))
                         for x, dv in zip(first["members"], first["member_dv"], strict=True)])
-    d2 = np.array([_deviation(nom.rel, ctx.shift(x, nom.t, center, body), star, not p.measure_range)
+    d2 = np.array([_deviation(nom.rel, req.shift(x, nom.t, center, body), star, not p.measure_range)
                    for x in members])
-    exact = np.array([_dv_to_perilune(ctx, body, nom, x, direction) for x in members])
+    exact = np.array([_dv_to_perilune(req, body, nom, x, direction) for x in members])
     miss = np.abs(exact[:, 1] - nom.r_pn)
     on_course = miss <= np.quantile(miss, p.on_course)
     second = fixed_angle.calibrate_second_correction(cal1.d, d2, exact[:, 0], on_course, direction, p.degree)
-    after = [_flown_perilune(ctx, body, nom.t, _kicked(x, second.dv(d1, d)), nom.limit)[1]
+    after = [_flown_perilune(req, body, nom.t, _kicked(x, second.dv(d1, d)), nom.limit)[1]
              for x, d1, d in zip(members, cal1.d, d2, strict=True)]
     table = second.table
     calibration = {"samples": len(members), "on_course": int(on_course.sum()), "degree": p.degree,

@@ -54,6 +54,48 @@ def default_plugins() -> dict[str, str]:
     return out
 
 
+# The worked example of "Adding a guidance law" (tests/test_law_plugin.py runs exactly this module).
+EXAMPLE_LAW = '''"""A partial fixed-time-of-arrival correction: a fraction of STEAP's FTA ΔV = Γ δX̂ (7.24),
+so that a correction made on an early, poor estimate does not over-correct."""
+
+from mis.stdlib.catalog import Param
+from mis.stdlib.guidance_laws import Request, Solution, declare
+
+PLUGIN = declare(
+    __name__, "partial_fta", "A fraction `gain` of the linear FTA correction Γ δX̂ (STEAP (7.24)).",
+    (Param("gain", "float", "The fraction of the FTA ΔV commanded.", 0.5, gt=0.0, le=1.0),),
+    equivalent="fta")
+
+
+def solve(request: Request) -> Solution:
+    import numpy as np
+
+    dx_hat = request.estimated_deviation()
+    if dx_hat is None:  # on the nominal there is no deviation to correct
+        return Solution(np.zeros(3))
+    return Solution(request.params.gain * request.policy().dv(dx_hat))
+'''
+
+
+def _adding_a_law() -> list[str]:
+    return [
+        "## Adding a guidance law", "",
+        "A law is one Python module: its declaration (`PLUGIN`, pure Python, read by validation, "
+        "the JSON Schema, completion, hover and this page) and its `solve(request) -> Solution` "
+        "(what the midcourse event calls, with numpy imported inside). A built-in law is a module "
+        "of [`stdlib/guidance_laws/`](../stdlib/guidance_laws/__init__.py), found there by name; "
+        "a law of your own is any importable module named in the environment variable "
+        "`MIS_PLUGINS` (comma-separated) or by an entry point of the group `mis.plugins`. "
+        "`equivalent` names the linear policy (`fta`, `2vbp`, `3vbp`) that gives the law's "
+        "statistics in covariance mode; `Request` (what a law may ask of the run: the state, the "
+        "target, the propagator, the equivalent policy, the estimated deviation, ...) and "
+        "`Solution` (the impulse, a later ignition, later impulses, the law's own report fields) "
+        "are documented in `stdlib/guidance_laws/__init__.py`. For example, `partial_fta.py`:", "",
+        "```python", EXAMPLE_LAW.rstrip("\n"), "```", "",
+        "With `MIS_PLUGINS=partial_fta` (and the module on `PYTHONPATH`), `law partial_fta { gain 0.5 }` "
+        "is checked, completed, hovered, in `mis schema` and run like any built-in law.", ""]
+
+
 def render() -> str:
     """The Markdown plugin reference for every plugin in the catalogue, grouped by kind."""
     defaults = default_plugins()
@@ -75,6 +117,8 @@ def render() -> str:
         lines += [f"- [`{s.name}`](#{_anchor(kind, s.name)})" for s in catalog.specs(kind)] + [""]
         for s in catalog.specs(kind):
             lines += _plugin_section(s)
+        if kind == "law":
+            lines += _adding_a_law()
     return "\n".join(lines).rstrip("\n") + "\n"
 
 

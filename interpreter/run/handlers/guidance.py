@@ -107,6 +107,8 @@ class LawRequest:
         return _retro(self.ctx, self.e)
 
     def policy(self) -> guidance.LinearPolicy:
+        if self._policy is None:  # a law that needs its equivalent policy where statistics did not
+            self._policy = equivalent_policy(self.ctx, self.e, self.ctx.vehicle.x)
         return self._policy
 
     def estimated_deviation(self) -> np.ndarray | None:

@@ -22,6 +22,7 @@ from mis.interpreter.run.context import Failure, RunContext, Vehicle, vehicle_el
 from mis.grammar.diagnostics import Diagnostic
 from mis.interpreter.navigation.generalized import refusals
 from mis.interpreter.frontend.graph import EventGraph, Node
+from mis.interpreter.frontend.model.kinds import EVENT_KINDS, MODES, STATISTICAL
 from mis.interpreter.run.handlers import HANDLERS
 from mis.interpreter.frontend.model.scenario import Scenario
 from mis.interpreter.navigation.covariance import NavigationError
@@ -30,7 +31,6 @@ from mis.stdlib.ephemeris import EphemerisRangeError
 from mis.stdlib.propagators.base import Arc, EventSpec, PropagationError
 from mis.stdlib.timescales import et_to_iso
 
-MODES = ("nominal", "covariance", "simulate", "montecarlo")
 EPOCH_TOL = 1e-6  # s: events closer than this are at one epoch
 CHUNK = 5 * 86400.0  # s: propagation toward an unresolved geometric event goes in chunks
 
@@ -68,27 +68,17 @@ def unsupported(s: Scenario, mode: str) -> list[Diagnostic]:
     if mode not in MODES:
         out.append(Diagnostic(f"run mode '{mode}' is not available yet; this version runs "
                               + " and ".join(f"'{m}'" for m in MODES), s.mission.span_of("mode"), code="unsupported"))
-    if mode not in ("covariance", "simulate", "montecarlo"):
-        for e in s.events:
-            if e.kind == "eigen":
-                out.append(Diagnostic(f"eigen '{e.name}' needs covariance mode (--mode covariance)", e.span_of(),
-                                      code="unsupported"))
-    if mode in ("covariance", "simulate", "montecarlo"):
+    for e in s.events:  # kinds that do not run in this mode (their declaration, model/kinds.py)
+        modes = EVENT_KINDS[e.kind].modes
+        if mode not in modes:
+            out.append(Diagnostic(f"{e.kind} '{e.name}' needs {modes[0]} mode (--mode {modes[0]})", e.span_of(),
+                                  code="unsupported", hints=("it runs in " + ", ".join(modes) + " mode",)))
+    if mode in STATISTICAL:
         for e in s.events:
             if e.kind == "initial" and e.covariance is None:
                 out.append(Diagnostic(f"{mode} mode needs the initial covariance of '{e.name}' "
                                       "(covariance diag(...))", e.span_of(), code="unsupported"))
-    if mode not in ("simulate", "montecarlo"):
-        for e in s.events:
-            if e.kind == "quasi_linear":
-                out.append(Diagnostic(f"quasi_linear '{e.name}' needs simulate mode (--mode simulate)", e.span_of(),
-                                      code="unsupported"))
     out.extend(refusals(s, mode))
-    for e in s.events:
-        if e.kind not in HANDLERS:
-            out.append(Diagnostic(f"event kind '{e.kind}' ({e.name}) is not supported by the runner yet",
-                                  e.span_of(), code="unsupported",
-                                  hints=("supported: " + ", ".join(sorted(HANDLERS)),)))
     return out
 
 

@@ -14,6 +14,7 @@ from pydantic import Field, ValidationInfo, field_validator, model_validator
 from mis.interpreter.frontend import plugins
 from mis.stdlib import catalog
 from mis.interpreter.frontend.model.base import Dim, Flag, MisModel, Ref
+from mis.interpreter.frontend.model.kinds import STATISTICAL, event_kind, written
 from mis.interpreter.frontend.model.types import (
     C3,
     GM,
@@ -463,6 +464,7 @@ StateSpec = Annotated[Union[CartesianState, KeplerianState, InjectionState, Luna
                       Field(discriminator="representation")]
 
 
+@event_kind("mis.interpreter.run.handlers.basic:handle_initial")
 class InitialEvent(EventBase):
     """The initial state of a vehicle (injection), with its covariance."""
 
@@ -481,6 +483,7 @@ class Pulse(MisModel):
     spacing: Duration = Field(gt=0, description="Time between pulse starts.")
 
 
+@event_kind("mis.interpreter.run.handlers.basic:handle_maneuver")
 class ManeuverEvent(EventBase):
     """An executed maneuver with a given ΔV (STEAP 'execute only / external ΔV')."""
 
@@ -517,6 +520,7 @@ class Aimpoint(MisModel):
                                              "probability of impact (biased).")
 
 
+@event_kind("mis.interpreter.run.handlers.guidance:handle_midcourse")
 class MidcourseEvent(EventBase):
     """A midcourse correction: a guidance law toward targets, with execution errors and a policy."""
 
@@ -542,6 +546,7 @@ class MidcourseEvent(EventBase):
         return self
 
 
+@event_kind("mis.interpreter.run.handlers.targeting:handle_targeting")
 class TargetingEvent(EventBase):
     """Nonlinear targeting (NOMNAL): the ΔV at this point that meets the targets."""
 
@@ -573,6 +578,7 @@ class OrbitTarget(MisModel):
     argp: Angle | None = None
 
 
+@event_kind("mis.interpreter.run.handlers.orbits:handle_insertion")
 class InsertionEvent(EventBase):
     """Orbit insertion: a decision that schedules its execution (STEAP INSERS, MAESTRO retro)."""
 
@@ -583,6 +589,7 @@ class InsertionEvent(EventBase):
     orbit: OrbitTarget | None = None
 
 
+@event_kind("mis.interpreter.run.handlers.orbits:handle_trim")
 class TrimEvent(EventBase):
     """Orbit trim maneuvers toward a desired orbit."""
 
@@ -592,6 +599,7 @@ class TrimEvent(EventBase):
     engine: Annotated[str, Ref("engine")] | None = None
 
 
+@event_kind("mis.interpreter.run.handlers.probes:handle_probe_release")
 class ProbeReleaseEvent(EventBase):
     """Release of a probe (STEAP PROBE, MPPROP, TPRTRG): a main probe propagated to its stop with its
     own states, or three spin-released miniprobes targeted to their entry sites (MINIQ, GAUSLS)."""
@@ -614,6 +622,7 @@ class ProbeReleaseEvent(EventBase):
         "added to the velocity block of the probe's knowledge and control covariance at release).")
 
 
+@event_kind("mis.interpreter.run.handlers.basic:handle_predict")
 class PredictEvent(EventBase):
     """A prediction: propagate without data to `to` (default: this event) and report there."""
 
@@ -626,6 +635,7 @@ class PredictEvent(EventBase):
         "ecliptic", description="B-plane reference pole: the J2000 ecliptic (STEAP) or the body's equator.")
 
 
+@event_kind("mis.interpreter.run.handlers.basic:handle_eigen", modes=STATISTICAL)
 class EigenEvent(EventBase):
     """Principal axes of the position and velocity covariance."""
 
@@ -633,31 +643,23 @@ class EigenEvent(EventBase):
     sigma: Literal[1, 3] = 1
 
 
+@event_kind("mis.interpreter.run.handlers.basic:handle_quasi_linear", modes=("simulate", "montecarlo"))
 class QuasiLinearEvent(EventBase):
     """Re-centre the most recent nominal on the estimate (SIMUL Q-L event, (6.14))."""
 
     kind: Literal["quasi_linear"] = "quasi_linear"
 
 
+@event_kind("mis.interpreter.run.handlers.basic:handle_terminate")
 class TerminateEvent(EventBase):
     """The end of the run."""
 
     kind: Literal["terminate"] = "terminate"
 
 
-Event = Annotated[
-    Union[
-        InitialEvent, ManeuverEvent, MidcourseEvent, TargetingEvent, InsertionEvent, TrimEvent,
-        ProbeReleaseEvent, PredictEvent, EigenEvent, QuasiLinearEvent, TerminateEvent,
-    ],
-    Field(discriminator="kind"),
-]
+Event = Annotated[Union[tuple(k.model for k in written())], Field(discriminator="kind")]  # noqa: UP007
 
-EVENT_CLASSES: dict[str, type[EventBase]] = {
-    c.model_fields["kind"].default: c
-    for c in (InitialEvent, ManeuverEvent, MidcourseEvent, TargetingEvent, InsertionEvent, TrimEvent,
-              ProbeReleaseEvent, PredictEvent, EigenEvent, QuasiLinearEvent, TerminateEvent)
-}
+EVENT_CLASSES: dict[str, type[EventBase]] = {k.name: k.model for k in written()}
 
 
 class Scenario(MisModel):

@@ -12,6 +12,7 @@ from pydantic import Field
 
 from mis.interpreter.run.context import Failure, RunContext, body_frame_state, vehicle_elements
 from mis.interpreter.frontend.graph import Node
+from mis.interpreter.frontend.model.kinds import event_kind
 from mis.interpreter.frontend.model.scenario import EventBase, Spacecraft
 from mis.interpreter.frontend.model.types import TimeSpec
 from mis.stdlib import trims
@@ -20,6 +21,7 @@ from mis.stdlib.burns import Engine, PiecewiseLinear, fuel_for_dv
 G0 = 9.80665e-3  # km/s^2, standard gravity (rocket equation)
 
 
+@event_kind("mis.interpreter.run.handlers.burns:handle_burn", written=False)
 class ScheduledBurn(EventBase):
     """An impulse that a handler scheduled (not written in a .mis file)."""
 

@@ -57,6 +57,18 @@ class EventGraph:
         deps = [self.nodes[a] for a in n.after if a in self.nodes and a not in seen]
         return 1 + max((self._depth(d, seen | {n.name}) for d in deps), default=-1)
 
+    def static_time(self, t: TimeSpec) -> float | None:
+        """The epoch of a time known before the run (T0, an epoch, an event whose epoch is known),
+        or None for a time only the trajectory can tell."""
+        if t.base == "T0":
+            return self.t0 + t.offset
+        if t.base == "epoch" and t.epoch is not None:
+            return t.epoch.et + t.offset
+        node = self.nodes.get(t.event) if t.base == "event" else None
+        if node is not None and node.et is not None:
+            return node.et + t.offset
+        return None
+
     def geometric_roots(self) -> set[tuple]:
         return {n.root for n in self.nodes.values() if n.dynamic and n.et is None}
 

@@ -127,23 +127,13 @@ class Planned:
     plugin: Any = field(compare=False)
 
 
-def _static_time(t: TimeSpec, graph: EventGraph) -> float | None:
-    if t.base == "T0":
-        return graph.t0 + t.offset
-    if t.base == "epoch" and t.epoch is not None:
-        return t.epoch.et + t.offset
-    if t.base == "event" and t.event in graph.nodes and graph.nodes[t.event].et is not None:
-        return graph.nodes[t.event].et + t.offset
-    return None
-
-
 def epochs(sched: Schedule, graph: EventGraph) -> list[float]:
     """The epochs of a schedule's window (its times must be known before the run)."""
     w = sched.window
     if w.times is not None:
-        found = [_static_time(t, graph) for t in w.times]
+        found = [graph.static_time(t) for t in w.times]
     else:
-        start, stop = _static_time(w.start, graph), _static_time(w.stop, graph)
+        start, stop = graph.static_time(w.start), graph.static_time(w.stop)
         if start is None or stop is None:
             found = [None]
         else:
@@ -267,7 +257,7 @@ class CovarianceLayer:
         return self.augmented(self.layout, phi, self.thetas(t0, x0, t1))
 
     def static_time(self, t: TimeSpec) -> float | None:
-        return _static_time(t, self.graph)
+        return self.graph.static_time(t)
 
     def advance(self, t0: float, x0: np.ndarray, t1: float, phi: np.ndarray) -> np.ndarray | None:
         """Predict P_K and P_C over [t0, t1]; returns the augmented STM used."""

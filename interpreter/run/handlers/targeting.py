@@ -27,14 +27,10 @@ TOLERANCE = {"b_dot_t": 0.1, "b_dot_r": 0.1, "r_ca": 0.1, "inclination": 1e-5, "
 
 
 def static_time(ctx: RunContext, t: TimeSpec) -> float:
-    """The epoch of a time known before the run (T0, an epoch, an event with a known epoch)."""
-    if t.base == "T0":
-        return ctx.scenario.mission.epoch.et + t.offset
-    if t.base == "epoch":
-        return t.epoch.et + t.offset
-    node = ctx.graph.nodes.get(t.event) if t.base == "event" else None
-    if node is not None and node.et is not None:
-        return node.et + t.offset
+    """The epoch of a time known before the run (EventGraph.static_time), else a reported failure."""
+    et = ctx.graph.static_time(t)
+    if et is not None:
+        return et
     raise Failure(f"a target time must be known before the run ({t.describe()})", ctx.vehicle.et)
 
 

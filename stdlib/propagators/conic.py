@@ -44,14 +44,15 @@ MAX_SAMPLES = 2_000_000  # a guard for near-rectilinear conics, whose anomaly st
 SOI_FACTOR = 1.1  # STEAP PCTM: the dominant-body sphere is 1.1 x the Laplace SOI radius
 
 
-def event_radius(spec: EventSpec) -> float:
-    """The sphere of an 'impact' (default the body radius) or 'soi_*' event (default its SOI)."""
+def event_radius(spec: EventSpec, env: Environment | None = None) -> float:
+    """The sphere of an 'impact' (default the body radius) or 'soi_*' event (default its SOI),
+    from the run's environment (its `body` overrides) when given, else the body table."""
     if spec.value is not None:
         return float(spec.value)
     if spec.kind == "impact":
-        return BODIES[spec.body].radius
+        return BODIES[spec.body].radius if env is None else env.radius(spec.body)
     if spec.kind in ("soi_entry", "soi_exit"):
-        return soi_radius(spec.body)
+        return soi_radius(spec.body) if env is None else env.soi(spec.body)
     return 0.0
 
 
@@ -77,7 +78,8 @@ def anomaly_samples(mu: float, x0: np.ndarray, dt: float, max_step: float = MAX_
 
 
 class ConicPropagator:
-    """Exact two-body motion about `center` (mu from BODIES unless given); see the module doc."""
+    """Exact two-body motion about `center` (mu from the environment, else BODIES, unless given);
+    event spheres (impact radius, SOI) come from `env` when given; see the module doc."""
 
     def __init__(
         self,
@@ -86,11 +88,15 @@ class ConicPropagator:
         *,
         ephemeris: Ephemeris | None = None,
         max_anomaly_step: float = MAX_ANOMALY_STEP,
+        env: Environment | None = None,
     ):
         self.center = center
-        self.mu = BODIES[center].gm if mu is None else float(mu)
+        self.env = env
+        if mu is None:
+            mu = BODIES[center].gm if env is None else env.gm(center)
+        self.mu = float(mu)
         self.max_anomaly_step = max_anomaly_step
-        self._ephemeris = ephemeris
+        self._ephemeris = ephemeris if ephemeris is not None or env is None else env.ephemeris
 
     @property
     def ephemeris(self) -> Ephemeris:
@@ -121,7 +127,8 @@ class ConicPropagator:
         events = with_impacts(events, [self.center])
         if t1 != t0:
             ts = self._event_samples(t0, x0, t1, dense, events)
-            hits = locate_events(dense, ts, events, self.body_state, [event_radius(s) for s in events])
+            radii = [event_radius(s, self.env) for s in events]
+            hits = locate_events(dense, ts, events, self.body_state, radii)
             steps = len(ts) - 1
         stopped = next((hit for hit in hits if hit.spec.terminal), None)
         if stopped is not None:  # a terminal event ends the arc there
@@ -182,6 +189,8 @@ class PatchedConicPropagator:
     the factor S_k = I + (f+ - f-) dg/dx / (dg/dt) for the sphere g = 0 is included, so Phi is
     the exact Jacobian of this propagator's final state; without it Phi = prod Psi at fixed
     switch epochs, as STEAP CASCAD does. A terminal user event ends the arc at fixed epoch.
+    With `env`, every body constant (GM, radius, SOI radius, hence the switch spheres) is the
+    environment's, so a scenario's `body` overrides hold here as in the n-body propagators.
     """
 
     def __init__(
@@ -194,22 +203,27 @@ class PatchedConicPropagator:
         saltation: bool = True,
         max_anomaly_step: float = MAX_ANOMALY_STEP,
         max_segments: int = 1000,
+        env: Environment | None = None,
     ):
         self.center = center
+        if env is None:
+            env = Environment(ephemeris if ephemeris is not None else Ephemeris())
+        self.env = env
         self.bodies = tuple(bodies)
         roots = [b for b in self.bodies if BODIES[b].parent not in self.bodies]
         if len(roots) != 1:
             raise ValueError(f"bodies {self.bodies} must have exactly one root (found {roots})")
         self.root = roots[0]
-        self.ephemeris = ephemeris if ephemeris is not None else Ephemeris()
+        self.ephemeris = ephemeris if ephemeris is not None else env.ephemeris
         self.soi_factor, self.saltation = soi_factor, saltation
         self.max_anomaly_step, self.max_segments = max_anomaly_step, max_segments
-        self._conics = {b: ConicPropagator(b, ephemeris=self.ephemeris, max_anomaly_step=max_anomaly_step)
+        self._conics = {b: ConicPropagator(b, ephemeris=self.ephemeris, max_anomaly_step=max_anomaly_step,
+                                           env=env)
                         for b in self.bodies}
 
     def sphere(self, body: str) -> float:
         """Radius of the dominant-body sphere, soi_factor x R_SOI (infinite for the root)."""
-        return math.inf if body == self.root else self.soi_factor * soi_radius(body)
+        return math.inf if body == self.root else self.soi_factor * self.env.soi(body)
 
     def parent(self, body: str) -> str:
         return self.root if body == self.root else str(BODIES[body].parent)
@@ -223,7 +237,7 @@ class PatchedConicPropagator:
 
     def dominant(self, et: float, x: np.ndarray) -> str:
         """PCTM: the innermost candidate whose 1.1 R_SOI sphere contains x (relative to center)."""
-        inner = sorted((b for b in self.bodies if b != self.root), key=soi_radius)
+        inner = sorted((b for b in self.bodies if b != self.root), key=self.env.soi)
         for body in inner:
             if np.linalg.norm(x[:3] - self.offset(body, et)[:3]) <= self.sphere(body):
                 return body
@@ -289,7 +303,7 @@ class PatchedConicPropagator:
         """The patched model's acceleration about `body`, in the center's frame: the conic's
         plus the acceleration of the body's origin (central difference of DE421 velocities)."""
         rho = x[:3] - self.offset(body, et)[:3]
-        accel = -BODIES[body].gm * rho / np.linalg.norm(rho) ** 3
+        accel = -self.env.gm(body) * rho / np.linalg.norm(rho) ** 3
         if body != self.center:
             h = 10.0
             accel += (self.offset(body, et + h)[3:] - self.offset(body, et - h)[3:]) / (2.0 * h)
@@ -308,10 +322,10 @@ class PatchedConicPropagator:
 
 def conic_plugin(params: Any, env: Environment) -> ConicPropagator:
     """The `conic` plugin (stdlib/catalog.py): two-body motion about `params.center`."""
-    return ConicPropagator(params.center, env.gm(params.center), ephemeris=env.ephemeris)
+    return ConicPropagator(params.center, env.gm(params.center), ephemeris=env.ephemeris, env=env)
 
 
 def patched_conic_plugin(params: Any, env: Environment) -> PatchedConicPropagator:
     """The `patched_conic` plugin: STEAP PCTM dominant-body conics with cascaded STMs."""
     return PatchedConicPropagator(params.center, params.bodies, ephemeris=env.ephemeris,
-                                  soi_factor=params.soi_factor, saltation=params.saltation)
+                                  soi_factor=params.soi_factor, saltation=params.saltation, env=env)

@@ -257,6 +257,7 @@ def check_names(s: Scenario, dropped: dict[str, set[str]] | None = None) -> list
             else:
                 seen[x.name] = x
     diags.extend(_probe_schedules(s))
+    diags.extend(_retro_law_engines(s))
     if len(s.spacecraft) > 1:
         for e in s.events:
             if e.vehicle is None:
@@ -276,6 +277,32 @@ def _probe_schedules(s: Scenario) -> list[Diagnostic]:
                 f"schedule '{sched.name}' measures probe '{sched.vehicle}', which no probe_release releases",
                 sched.span_of("vehicle"), code="unreleased-probe",
                 hints=(f"add `probe_release NAME at TIME {{ probe {probes[sched.vehicle][0]} }}`",)))
+    return out
+
+
+def _retro_law_engines(s: Scenario) -> list[Diagnostic]:
+    """A law that sizes a solid retro (a `motor` parameter: VTE, MTF, VTI, VAD; MAESTRO §3.1.6)
+    needs the mass left after the midcourse, hence the midcourse engine's isp, and the motor's
+    own isp and propellant (its total impulse). No other mission's value stands in."""
+    out = []
+    for e in s.events:
+        motor = getattr(e.law, "motor", None) if e.kind == "midcourse" else None
+        if motor is None:
+            continue
+        law = e.law.plugin
+        if e.engine is None:
+            out.append(Diagnostic(
+                f"law {law} sizes the retro from the mass left after the midcourse, which needs the "
+                f"midcourse engine's isp: midcourse '{e.name}' names no `engine`", e.law.span_of("plugin")
+                or e.span_of("law") or e.span_of("name"), code="missing-isp",
+                hints=("add `engine NAME` to the midcourse (an engine of the spacecraft, with its isp)",)))
+        sc = s.vehicle(e.vehicle)
+        m = next((mo for mo in (sc.motors if sc else []) if mo.name == motor), None)
+        if m is not None and (m.isp is None or m.propellant is None):
+            missing = " and ".join(k for k in ("isp", "propellant") if getattr(m, k) is None)
+            out.append(Diagnostic(
+                f"law {law} needs the solid motor '{motor}' with isp and propellant (a fixed total impulse); "
+                f"it has no {missing}", m.span_of("name") or e.law.span_of("motor"), code="missing-isp"))
     return out
 
 

@@ -103,7 +103,7 @@ class FlybyContext:
     equator_pole: np.ndarray | None = None
     body_state: Callable[[str, float], np.ndarray] | None = None
     mass: float | None = None
-    isp: float = 226.0
+    isp: float | None = None  # no default: the midcourse engine's, when a law needs its fuel
     tol_length: float = 1e-3
     tol_time: float = 1e-2
     tol_c3: float = 1e-8
@@ -137,6 +137,8 @@ class FlybyContext:
     def midcourse_fuel(self, dv: float) -> float:
         if self.mass is None:
             raise ValueError("this law needs the spacecraft mass in the context")
+        if self.isp is None:
+            raise ValueError("this law needs the midcourse engine's isp in the context")
         return fuel_for_dv(self.mass, dv, self.isp)
 
 

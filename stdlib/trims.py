@@ -112,10 +112,10 @@ def _intermediate(mu: float, x: np.ndarray, r_d: float):
 
 
 def trim_cost(mu: float, x, r_d: float, i_d: float, *, pole=Z, m0: float | None = None,
-              isp: float = 226.0) -> TrimCost:
+              isp: float | None = None) -> TrimCost:
     """MAESTRO's trim cost from the state x to a circle of radius r_d and inclination i_d (to `pole`):
     Hohmann dv1 + dv2 plus the plane change at the larger-radius node of the intermediate orbit
-    (§1.4, §2.7); fuel = m0 (1 - exp(-dv/c)) with the trim engine's Isp (RAE-B: 226 s)."""
+    (§1.4, §2.7); fuel = m0 (1 - exp(-dv/c)) with the trim engine's Isp (nan without m0 or isp)."""
     x = np.asarray(x, float)
     k = _unit(np.asarray(pole, float))
     r_p, r_a, p_i, e_i, peri, h_hat = _intermediate(mu, x, r_d)
@@ -131,7 +131,7 @@ def trim_cost(mu: float, x, r_d: float, i_d: float, *, pole=Z, m0: float | None 
         r_node = max(p_i / (1.0 + e_i * math.cos(f)) for f in anomalies)
     dv3 = 2.0 * math.sin(0.5 * abs(delta_i)) * math.sqrt(mu * p_i) / r_node  # |R x V-| = h_i / r_node
     total = dv1 + dv2 + dv3
-    fuel = fuel_for_dv(m0, total, isp) if m0 is not None else math.nan
+    fuel = fuel_for_dv(m0, total, isp) if m0 is not None and isp is not None else math.nan
     return TrimCost(dv1, dv2, dv3, total, case, delta_i, r_node, fuel)
 
 

@@ -62,7 +62,7 @@ def flyby_context(ctx: RunContext, e: MidcourseEvent) -> laws.FlybyContext:
         t.body, ctx.scenario.mission.max_duration, mu=ctx.env.gm(t.body), soi=ctx.env.soi(t.body),
         pole=_pole(ctx, t, ctx.vehicle.et, e.pole), equator_pole=frames.pole(t.body, ctx.vehicle.et),
         body_state=lambda b, tt: np.zeros(6) if b == prop.center else ctx.env.state(b, prop.center, tt),
-        mass=ctx.vehicle.mass, isp=engine_isp(sc, e.engine) or 226.0,
+        mass=ctx.vehicle.mass, isp=engine_isp(sc, e.engine),
         stop_at="ca" if t.evaluate_at == "closest_approach" else None)
 
 

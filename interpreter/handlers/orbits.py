@@ -144,7 +144,7 @@ def handle_trim(ctx: RunContext, node: Node) -> dict[str, Any]:
     if el.e >= 1.0:
         raise Failure(f"trim '{e.name}': the orbit about {body} is not closed (e = {el.e:.3f})", v.et, e.name)
     isp = engine_isp(ctx.scenario.vehicle(e.vehicle), e.engine)
-    cost = trims.trim_cost(mu, x, r_d, i_d, m0=v.mass, isp=isp or 226.0)
+    cost = trims.trim_cost(mu, x, r_d, i_d, m0=v.mass, isp=isp)
     out: dict[str, Any] = {"method": e.method, "predicted_dv_m_s": cost.total * 1e3,
                            "maestro_trim": {"dv1_m_s": cost.dv1 * 1e3, "dv2_m_s": cost.dv2 * 1e3,
                                             "dv3_m_s": cost.dv3 * 1e3, "case": cost.case}}

@@ -60,7 +60,7 @@ TRUTH = approach(200_000.0)  # aimed exactly at (R_D, I_D); B . K > 0, so IMPACT
 ERROR = np.array([0.0, 0.0, 0.0, 0.002, -0.0015, 0.001])  # a 2.7 m/s velocity error
 X = TRUTH + ERROR
 PROP = ConicPropagator("Moon", MU)
-CTX = FlybyContext("Moon", max_duration=10 * DAY, mu=MU, pole=Z, equator_pole=Z, mass=MASS)
+CTX = FlybyContext("Moon", max_duration=10 * DAY, mu=MU, pole=Z, equator_pole=Z, mass=MASS, isp=226.0)
 
 
 def at_periapsis(dv, t_ig: float = 0.0, x=X) -> tuple[float, np.ndarray]:

@@ -86,7 +86,7 @@ def test_plane_change_velocity_turns_the_plane_by_di_about_the_node():
 
 def test_trim_of_a_circle_at_the_right_radius_is_the_plane_change_alone():
     x = keplerian_to_cartesian(Elements(R_D, 0.0, math.radians(120.0), 0.3, 0.0, 1.0), MU)
-    cost = trim_cost(MU, x, R_D, I_D, m0=300.0)
+    cost = trim_cost(MU, x, R_D, I_D, m0=300.0, isp=226.0)
     assert cost.dv1 == pytest.approx(0.0, abs=1e-12) and cost.dv2 == pytest.approx(0.0, abs=1e-12)
     assert cost.dv3 == pytest.approx(2 * math.sqrt(MU / R_D) * math.sin(math.radians(3.5) / 2), rel=1e-12)
     assert cost.fuel == pytest.approx(300.0 * (1 - math.exp(-cost.total / (9.80665e-3 * 226.0))), rel=1e-12)

@@ -2,6 +2,7 @@
 
 Exit status: 0 success; 1 the input has errors (diagnostics printed); 2 usage error;
 3 the run finished with status "failed" (a numerical failure, reported in summary.json);
+4 a simulate run finished with status "diverged" (its filter diverged: a warning names the epoch);
 70 an internal error (a bug in mis: the message says so, without a traceback unless
 MIS_DEBUG=1).
 """
@@ -24,7 +25,7 @@ from mis.interpreter.diagnostics import Diagnostic, Source, render_all, to_githu
 app = typer.Typer(add_completion=False, no_args_is_help=True, pretty_exceptions_enable=False,
                   help="mis: mission scenarios for lunar and interplanetary mission analysis.")
 
-EXIT_OK, EXIT_INPUT, EXIT_USAGE, EXIT_FAILED, EXIT_INTERNAL = 0, 1, 2, 3, 70
+EXIT_OK, EXIT_INPUT, EXIT_USAGE, EXIT_FAILED, EXIT_DIVERGED, EXIT_INTERNAL = 0, 1, 2, 3, 4, 70
 DEFAULT_EXAMPLE = "translunar_coast"
 
 
@@ -157,6 +158,12 @@ def run(
         with ProgressRecorder(scenario) as progress:
             result = execute(scenario, run_mode, out_dir, [progress], seed=seed)
     _products(out_dir, plots, oem)  # of a failed run too: they show where it failed
+    for w in result.warnings:
+        _err(f"{file}: warning: {w['message']}")
+    if result.status == "diverged":
+        _err(f"{scenario.mission.title}: {run_mode} run diverged, {len(result.events)} events; "
+             f"wrote {out_dir / 'run.mcap'} and {out_dir / 'summary.json'} (status \"diverged\")")
+        raise typer.Exit(EXIT_DIVERGED)
     if result.status == "ok":
         _err(f"{scenario.mission.title}: {run_mode} run ok, {len(result.events)} events; "
              f"wrote {out_dir / 'run.mcap'} and {out_dir / 'summary.json'}")

@@ -46,7 +46,8 @@ def sample(job: Job, index: int) -> dict[str, Any]:
 
     s, solved = _prepared(job)
     result = run(s, "simulate", None, [], seed=job.seed, index=index, solved=solved)
-    out: dict[str, Any] = {"index": index, "status": result.status,
+    # a diverged filter is a finished sample (its `simulation.diverged` says so; the summary counts them)
+    out: dict[str, Any] = {"index": index, "status": "ok" if result.status == "diverged" else result.status,
                            "reason": (result.failure or {}).get("message", ""),
                            "events": [_compact(e) for e in result.events], "final": result.final}
     if result.simulation is not None:

@@ -53,13 +53,14 @@ class Recorder(Protocol):
 class RunResult:
     scenario: str
     mode: str
-    status: str  # 'ok' | 'failed'
+    status: str  # 'ok' | 'failed' | 'diverged' (simulate: the run ended, but its filter diverged)
     events: list[dict[str, Any]] = field(default_factory=list)
     final: dict[str, Any] = field(default_factory=dict)
     failure: dict[str, Any] | None = None
     navigation: dict[str, Any] | None = None  # covariance mode: the measurements processed
     simulation: dict[str, Any] | None = None  # simulate mode: the sample's consistency and errors
     montecarlo: dict[str, Any] | None = None  # montecarlo mode: the statistics of the samples
+    warnings: list[dict[str, Any]] = field(default_factory=list)  # {"message", "et", "utc"}: results to heed
 
 
 def unsupported(s: Scenario, mode: str) -> list[Diagnostic]:
@@ -314,6 +315,18 @@ class Runner:
             if node.kind == "terminate":
                 return
 
+    def _flag_divergence(self, div: dict[str, Any] | None) -> None:
+        """A diverged filter (STEAP §6.4, statistics.divergence) is a result, not a success: the
+        run's status becomes 'diverged' and a warning names the epoch where it began."""
+        if not div or not div.get("diverged") or self.result.status != "ok":
+            return
+        self.result.status = "diverged"
+        k = div.get("max_abs_ratio")
+        self.result.warnings.append({
+            "message": f"the filter diverged at {div.get('start_utc')}: {div['rule']} (largest finite |K| "
+                       f"{'none' if k is None else f'{k:.3g}'}); the estimate after it is not to be trusted",
+            "et": div.get("start_et"), "utc": div.get("start_utc"), "code": "diverged"})
+
     def _finish(self) -> None:
         v = self.ctx.vehicle
         nav = self.ctx.nav
@@ -330,6 +343,7 @@ class Runner:
                     "actual": nav.actual.sigmas()}
         if self.ctx.sample is not None and v.x is not None and self.ctx.sample.x_actual is not None:
             self.result.simulation = simulation_summary(self.ctx, v)
+            self._flag_divergence(self.result.simulation.get("divergence"))
         if v.x is not None:
             self.result.final = {
                 "vehicle": v.name, "et": v.et, "utc": et_to_iso(v.et), "center": self.ctx.output_center,

@@ -376,6 +376,7 @@ def montecarlo_summary(results: Sequence[Mapping[str, Any]], seed: int, criteria
     block: dict[str, Any] = {
         "samples": len(results), "seed": seed, "failures": sum(1 for r in results if r.get("status") != "ok"),
         "failure_reasons": failure_reasons(results), "success": success(results, criteria, confidence),
+        "diverged": sum(1 for r in results if (r.get("simulation") or {}).get("diverged")),
         "events": event_statistics(results)}
     probes = probe_statistics(results, confidence)
     if probes:

@@ -24,6 +24,7 @@ table { border-collapse: collapse; margin: 0.5em 0 1em; font-size: 0.92em; }
 th, td { border: 1px solid #ccc; padding: 0.25em 0.6em; text-align: right; white-space: nowrap; }
 th { background: #f3f3f3; } td.text, th.text { text-align: left; }
 .status-ok { color: #17702a; font-weight: bold; } .status-failed { color: #b00020; font-weight: bold; }
+.status-diverged { color: #a35200; font-weight: bold; }
 figure { margin: 1.5em 0; } figure img { max-width: 100%; border: 1px solid #ddd; }
 figcaption { font-size: 0.9em; color: #444; } .note { color: #555; font-size: 0.9em; }
 """

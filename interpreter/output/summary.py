@@ -48,6 +48,8 @@ class SummaryRecorder:
         }
         if result.failure is not None:
             summary["failure"] = result.failure
+        if getattr(result, "warnings", None):
+            summary["warnings"] = result.warnings
         if result.navigation is not None:
             summary["navigation"] = result.navigation
         if getattr(result, "simulation", None) is not None:

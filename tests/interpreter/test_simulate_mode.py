@@ -46,8 +46,9 @@ class Residuals:
     def finish(self, r): pass
 
 
-def simulate(seed: int, *, extended="true", world="", events="", hours=30, stop=None, scale=1.0):
-    """One sample; `scale` multiplies the initial covariance's and the measurements' sigmas."""
+def simulate(seed: int, *, extended="true", world="", events="", hours=30, stop=None, scale=1.0, status="ok"):
+    """One sample; `scale` multiplies the initial covariance's and the measurements' sigmas; the
+    run must end with `status`."""
     text = SCENARIO.format(extended=extended, world=world, events=events, hours=hours,
                            stop=stop or f"T0 + {hours} h", r0=f"{scale:g}", v0=f"{scale:g}",
                            sr=f"{10 * scale:g}", srr=f"{scale:g}")
@@ -55,7 +56,7 @@ def simulate(seed: int, *, extended="true", world="", events="", hours=30, stop=
     assert [d.message for d in checked.diagnostics if d.severity == "error"] == []
     rec = Residuals()
     result = run(checked.loaded.scenario, "simulate", None, [rec], seed=seed)
-    assert result.status == "ok", result.failure
+    assert result.status == status, (result.status, result.failure, result.warnings)
     return result, rec
 
 
@@ -75,9 +76,12 @@ def test_a_right_filter_is_consistent_with_its_covariance():
 
 
 def test_an_unmodelled_acceleration_makes_the_filter_diverge_and_says_when():
-    result, rec = simulate(1, world="world actual { unmodeled_accel [5e-10, 0, 0] km/s^2 until T0 + 30 h }")
+    result, rec = simulate(1, world="world actual { unmodeled_accel [5e-10, 0, 0] km/s^2 until T0 + 30 h }",
+                           status="diverged")
     div = result.simulation["divergence"]
     assert div["diverged"] and div["start_utc"] > "2026-02-28T17" and div["max_abs_ratio"] > 3
+    (warning,) = result.warnings  # a diverged filter is a result, with the epoch it began
+    assert warning["utc"] == div["start_utc"] and div["start_utc"] in warning["message"]
     assert result.simulation["nis"]["mean_consistent"] is False
     hist = result.simulation["residual_ratio_histogram"]
     assert sum(row["count"] for row in hist["rows"]) == len(rec.records)
@@ -103,7 +107,7 @@ def test_quasi_linear_recentres_the_nominal_on_the_estimate_and_helps_the_linear
 def test_linearised_filter_without_recentring_degrades_with_precise_data():
     """STEAP §6.4: with very precise data the linearised filter diverges (nonlinearity); the
     remedies are quasi-linear events or an extended filter."""
-    result, _ = simulate(2, extended="false", hours=60)
+    result, _ = simulate(2, extended="false", hours=60, status="diverged")
     ext, _ = simulate(2, extended="true", hours=60)
     assert result.simulation["nis"]["mean"] > 3 * ext.simulation["nis"]["mean"]
 
@@ -132,3 +136,27 @@ def test_nees_at_closest_approach_is_chi_square_where_the_errors_are_linear():
     nees = [r.simulation["final"]["nees"] for r in runs]
     lo, hi = chi2_ppf(0.005, 48) / 8, chi2_ppf(0.995, 48) / 8
     assert lo < float(np.mean(nees)) < hi, (nees, lo, hi)
+
+
+def test_mis_run_of_a_diverging_filter_warns_with_the_epoch_and_exits_4(tmp_path):
+    """A diverged filter is not a success (issue 14, finding 6): status "diverged" in summary.json,
+    a warning naming the epoch where the residual ratios left their bounds, exit status 4
+    (README, docs/output.md). Truth: the divergence flag (STEAP §6.4), whose first epoch is in the
+    summary; an unmodelled 1e-7 km/s^2 the filter does not know drives it within hours."""
+    import json
+
+    from tests.interpreter.test_cli import mis
+
+    text = SCENARIO.format(extended="true", world="world actual { unmodeled_accel [1e-7, 0, 0] km/s^2 "
+                           "until T0 + 12 h }", events="", hours=12, stop="T0 + 12 h", r0="1", v0="1",
+                           sr="10", srr="1")
+    path = tmp_path / "div.mis"
+    path.write_text(text.replace('mission "sim" {', 'mission "sim" {\n  mode simulate'))
+    done = mis("run", str(path), "--out", str(tmp_path / "out"), "--seed", "1")
+    assert done.returncode == 4, done.stderr
+    summary = json.loads((tmp_path / "out" / "summary.json").read_text())
+    start = summary["simulation"]["divergence"]["start_utc"]
+    assert summary["status"] == "diverged" and start is not None
+    assert summary["warnings"][0]["utc"] == start
+    assert f"warning: the filter diverged at {start}" in done.stderr
+    assert "run ok" not in done.stderr

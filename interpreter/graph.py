@@ -4,7 +4,11 @@ propagated (unknown references, cycles, impossible orders).
 
 A node's time is `root + offset`, where the root is T0, an epoch, or a geometric event
 (periapsis(Moon), ...) that only the run can locate; chains through other events
-(`after mc1 + 2 h`) are folded into the offset. Nodes whose root is geometric are *dynamic*.
+(`after mc1 + 2 h`) are folded into the offset, and each node keeps its `anchors`, the events of
+that chain with its offset from each. Nodes whose root is geometric are *dynamic*. An offset
+from an event counts from the epoch at which that event happened: when an anchor executes, the
+node is pinned to its epoch (`EventGraph.pin`), so a maneuver at the anchor's geometric root
+(insertion loi at periapsis(Moon)) does not send `loi + 1 d` to the periapsis of the new orbit.
 Handlers that create events (an insertion decision scheduling its execution, a probe
 release) add nodes to the graph during the run (`EventGraph.add`).
 """
@@ -33,6 +37,8 @@ class Node:
     after: set[str] = field(default_factory=set)  # events that must precede at equal epochs
     et: float | None = None  # the resolved epoch (static nodes: before the run)
     executed: bool = False  # set by the runner; an executed node's epoch is final
+    # the events this node's time is counted from, nearest first, with its offset from each
+    anchors: tuple[tuple[str, float], ...] = ()
 
     @property
     def dynamic(self) -> bool:
@@ -75,6 +81,19 @@ class EventGraph:
             if n.root == root and not n.executed:
                 n.et = None
 
+    def pin(self, name: str, et: float) -> list[Node]:
+        """Event `name` happened at `et`: every node not yet executed whose time counts from it
+        gets the static root ('epoch', et) and its offset from `name` (the nearer anchors stay)."""
+        out = []
+        for n in self.nodes.values():
+            k = next((i for i, (a, _) in enumerate(n.anchors) if a == name), None)
+            if k is None or n.executed:
+                continue
+            n.root, n.offset, n.anchors = ("epoch", et), n.anchors[k][1], n.anchors[:k]
+            n.et = et + n.offset
+            out.append(n)
+        return out
+
     def add(self, node: Node) -> None:
         """A node created during the run (e.g. an insertion's execution)."""
         node.order = len(self.nodes)
@@ -116,9 +135,10 @@ def build(s: Scenario, t0: float, initial_epochs: dict[str, float] | None = None
 
 def _fold_chains(nodes: dict[str, Node], diags: list[Diagnostic]) -> None:
     """Replace `event + offset` references by their roots; report cycles and unknown events."""
-    folded: dict[str, tuple[tuple, float]] = {}
+    folded: dict[str, tuple[tuple, float, tuple]] = {}
     for n in nodes.values():
         chain = [n.name]
+        anchors: list[tuple[str, float]] = []
         cur, offset, root = n, n.offset, n.root
         while cur.depends_on is not None:
             dep = nodes.get(cur.depends_on)
@@ -133,12 +153,14 @@ def _fold_chains(nodes: dict[str, Node], diags: list[Diagnostic]) -> None:
                 root = ("cycle",)
                 break
             chain.append(dep.name)
+            anchors.append((dep.name, offset))
             offset += dep.offset
             cur, root = dep, dep.root
-        folded[n.name] = (root, offset if root[0] not in ("unknown", "cycle") else 0.0)
+        bad = root[0] in ("unknown", "cycle")
+        folded[n.name] = (root, 0.0 if bad else offset, () if bad else tuple(anchors))
         n.after.update(chain[1:2])
-    for name, (root, offset) in folded.items():
-        nodes[name].root, nodes[name].offset = root, offset
+    for name, (root, offset, anchors) in folded.items():
+        nodes[name].root, nodes[name].offset, nodes[name].anchors = root, offset, anchors
 
 
 def _check_order(graph: EventGraph, s: Scenario, diags: list[Diagnostic]) -> None:

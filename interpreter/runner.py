@@ -303,6 +303,7 @@ class Runner:
                 actual.after_event(self.ctx, node, data, before)
             self.done.add(node.name)
             node.executed = True
+            self.graph.pin(node.name, node.et if node.et is not None else v.et)  # offsets count from here
             record = {"name": node.name, "kind": node.kind, "et": v.et, "utc": et_to_iso(v.et), **data}
             self._emit_event(record)
             changed = before is None or not np.array_equal(before, v.x)

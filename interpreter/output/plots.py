@@ -339,12 +339,28 @@ def sigma_plot(run: Run, vehicle: str, records: list[dict[str, Any]]) -> Plot:
                 "control covariance, never measurement-updated), events dotted.", fig)
 
 
+def histogram_bins(values: Any) -> tuple[int, tuple[float, float]]:
+    """Bins and range of a histogram of `values` that any spread allows: values alike to within
+    a few ulps (a burn without dispersion) get a centred range of +-0.1 % (at least 1e-6), where
+    numpy's own would be narrower than its bins can resolve ("Too many bins for data range")."""
+    v = np.asarray(values, dtype=float)
+    v = v[np.isfinite(v)]
+    if v.size == 0:
+        return 1, (0.0, 1.0)
+    lo, hi = float(v.min()), float(v.max())
+    bins = min(40, max(5, v.size // 10))
+    if hi - lo <= 1e-9 * max(abs(lo), abs(hi), 1.0):
+        mid, half = 0.5 * (lo + hi), max(1e-3 * abs(0.5 * (lo + hi)), 1e-6)
+        return bins, (mid - half, mid + half)
+    return bins, (lo, hi)
+
+
 def dv_histogram_plot(run: Run, dvs: dict[str, list[float]]) -> Plot:
     fig, axes = _figure(len(dvs))
     stats = (run.summary.get("montecarlo") or {}).get("events", {})
     for ax, (name, values) in zip(axes, dvs.items(), strict=True):
-        bins = min(40, max(5, len(values) // 10))
-        ax.hist(values, bins=bins, color="tab:blue", alpha=0.75, label="samples")
+        bins, span = histogram_bins(values)
+        ax.hist(values, bins=bins, range=span, color="tab:blue", alpha=0.75, label="samples")
         s = (stats.get(name) or {}).get("dv_m_s") or {}
         for key, style in (("mean", "-"), ("p90", "--"), ("p99", ":")):
             if s.get(key) is not None:

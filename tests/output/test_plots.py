@@ -278,3 +278,55 @@ def test_without_matplotlib_plot_says_how_to_install_it(tmp_path, coast):
 def test_plot_of_a_folder_without_a_run_is_an_input_error(tmp_path):
     r = mis("plot", str(tmp_path))
     assert r.returncode == 1 and "no summary.json" in r.stderr
+
+
+def zero_spread_sample(job: Job, index: int) -> dict:
+    """Every sample alike: a burn of no spread (3 m/s to the last bit or two) and one B-plane point,
+    the nominal's, as a Monte Carlo of a scenario without dispersions gives."""
+    return {"index": index, "status": "ok", "reason": None, "events": [
+        {"name": "start", "kind": "initial"},
+        {"name": "mc1", "kind": "midcourse", "dv_m_s": 3.0 + (4e-16 if index % 2 else 0.0)},
+        {"name": "arrival", "kind": "predict", "bplane": {"bdt_km": 4000.0, "bdr_km": -1500.0}}]}
+
+
+def test_every_plot_copes_with_zero_spread(tmp_path):
+    """Issue 14, finding 7: a burn of zero spread made the ΔV histogram raise "Too many bins for
+    data range" (mis plot, mis run --plots: exit 70). Truth: the 50 samples all fall in the
+    histogram (counted), the scatter holds the 50 identical points, and both files are written."""
+    folder = tmp_path
+    et0 = to_et("2026-03-01T00:00:00", "UTC")
+    rec = McapRecorder(folder / "run.mcap", "Earth")
+    mu, r0, v0 = 398600.436233, np.array([7000.0, 0.0, 0.0]), np.array([0.0, 7.5, 1.0])
+    for k in range(7):
+        r, v = kepler_step(mu, r0, v0, 600.0 * k)
+        rec.state("sc", et0 + 600.0 * k, np.concatenate([r, v]))
+    events = [
+        {"name": "start", "kind": "initial", "et": et0, "utc": et_to_iso(et0), "mass_kg": 500.0},
+        {"name": "mc1", "kind": "midcourse", "et": et0 + 1800, "utc": et_to_iso(et0 + 1800), "dv_m_s": 3.0},
+        {"name": "arrival", "kind": "predict", "et": et0 + 3600, "utc": et_to_iso(et0 + 3600),
+         "bplane": {"center": "Moon", "pole": "ecliptic", "bdt_km": 4000.0, "bdr_km": -1500.0}},
+    ]
+    for e in events:
+        rec.event(e)
+
+    class Result:
+        scenario, mode, status = "zero spread", "montecarlo", "ok"
+
+    rec.finish(Result())
+    run_samples(zero_spread_sample, Job(1, None, "synthetic"), 50, folder, workers=1, progress=False)
+    (folder / "summary.json").write_text(json.dumps({
+        "scenario": "zero spread", "mode": "montecarlo", "status": "ok", "events": events,
+        "final": {"vehicle": "sc", "center": "Earth", "mass_kg": 500.0},
+        "montecarlo": {"samples": 50, "seed": 1, "failures": 0, "events": {
+            "mc1": {"dv_m_s": {"mean": 3.0, "sigma": 0.0, "p50": 3.0, "p90": 3.0, "p99": 3.0}},
+            "arrival": {"bplane": {"mean_bdt_km": 4000.0, "mean_bdr_km": -1500.0, "sigma_bdt_km": 0.0,
+                                   "sigma_bdr_km": 0.0, "rho": None}}}}}))
+    run = run_data.load(folder)
+    by_name = {p.name: p for p in plots.figures(run)}
+    (ax,) = by_name["dv_histogram"].figure.axes
+    assert sum(p.get_height() for p in ax.patches) == 50
+    (scatter,) = artists(by_name["bplane_arrival"].figure, "bplane:montecarlo")
+    assert np.asarray(scatter.get_offsets()) == pytest.approx(np.tile([4000.0, -1500.0], (50, 1)))
+    r = mis("plot", str(folder), "--format", "svg")
+    assert r.returncode == 0, r.stderr
+    assert {"dv_histogram.svg", "bplane_arrival.svg"} <= {Path(line).name for line in r.stdout.split()}

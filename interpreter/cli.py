@@ -137,12 +137,13 @@ def run(
     scenario = checked.loaded.scenario
     run_mode = mode.value if mode is not None else scenario.mission.mode
 
-    from mis.interpreter.runner import unsupported
+    from mis.interpreter.runner import skip_warnings, unsupported
 
     refused = unsupported(scenario, run_mode)
     if refused:
         _print_diagnostics(refused, checked.source)
         raise typer.Exit(EXIT_INPUT)
+    _print_diagnostics(skip_warnings(scenario, run_mode), checked.source)  # up front: what the run passes over
     out_dir = out or Path("out") / file.name.removesuffix(".json").removesuffix(".mis")
 
     from mis.interpreter.execute import run as execute
@@ -159,7 +160,8 @@ def run(
             result = execute(scenario, run_mode, out_dir, [progress], seed=seed)
     _products(out_dir, plots, oem)  # of a failed run too: they show where it failed
     for w in result.warnings:
-        _err(f"{file}: warning: {w['message']}")
+        if w.get("code") != "skipped":  # those were said up front, positioned
+            _err(f"{file}: warning: {w['message']}")
     if result.status == "diverged":
         _err(f"{scenario.mission.title}: {run_mode} run diverged, {len(result.events)} events; "
              f"wrote {out_dir / 'run.mcap'} and {out_dir / 'summary.json'} (status \"diverged\")")

@@ -69,21 +69,11 @@ def unsupported(s: Scenario, mode: str) -> list[Diagnostic]:
     if mode not in MODES:
         out.append(Diagnostic(f"run mode '{mode}' is not available yet; this version runs "
                               + " and ".join(f"'{m}'" for m in MODES), s.mission.span_of("mode"), code="unsupported"))
-    if mode not in ("covariance", "simulate", "montecarlo"):
-        for e in s.events:
-            if e.kind == "eigen":
-                out.append(Diagnostic(f"eigen '{e.name}' needs covariance mode (--mode covariance)", e.span_of(),
-                                      code="unsupported"))
     if mode in ("covariance", "simulate", "montecarlo"):
         for e in s.events:
             if e.kind == "initial" and e.covariance is None:
                 out.append(Diagnostic(f"{mode} mode needs the initial covariance of '{e.name}' "
                                       "(covariance diag(...))", e.span_of(), code="unsupported"))
-    if mode not in ("simulate", "montecarlo"):
-        for e in s.events:
-            if e.kind == "quasi_linear":
-                out.append(Diagnostic(f"quasi_linear '{e.name}' needs simulate mode (--mode simulate)", e.span_of(),
-                                      code="unsupported"))
     out.extend(refusals(s, mode))
     for e in s.events:
         if e.kind not in HANDLERS:
@@ -93,10 +83,34 @@ def unsupported(s: Scenario, mode: str) -> list[Diagnostic]:
     return out
 
 
+def skipped_events(s: Scenario, mode: str) -> dict[str, str]:
+    """The events a run in `mode` passes over, with the reason: every mode runs every valid
+    scenario, and says up front (skip_warnings) what it leaves out. Montecarlo's statistics are
+    carried by a nominal run (interpreter/execute.py run_montecarlo), whose trajectory has no filter."""
+    out = {}
+    for e in s.events:
+        if e.kind == "eigen" and mode in ("nominal", "montecarlo"):
+            carrier = "a nominal run" if mode == "nominal" else "the nominal trajectory of a montecarlo summary"
+            out[e.name] = (f"eigen '{e.name}' reports a covariance's principal axes, which {carrier} does "
+                           "not carry (run it in covariance or simulate mode)")
+        elif e.kind == "quasi_linear" and mode in ("nominal", "covariance"):
+            out[e.name] = (f"quasi_linear '{e.name}' re-centres a simulated filter's nominal, which a {mode} run "
+                           "does not have (run it in simulate or montecarlo mode)")
+    return out
+
+
+def skip_warnings(s: Scenario, mode: str) -> list[Diagnostic]:
+    """skipped_events as positioned warnings, for the CLI to print before the run."""
+    events = {e.name: e for e in s.events}
+    return [Diagnostic(f"skipped in {mode} mode: {why}", events[name].span_of(), severity="warning", code="skipped")
+            for name, why in skipped_events(s, mode).items()]
+
+
 class Runner:
     def __init__(self, ctx: RunContext, graph: EventGraph, recorders: Sequence[Recorder]):
         self.ctx = ctx
         self.graph = graph
+        self.skip = skipped_events(ctx.scenario, ctx.mode)
         self.recorders = list(recorders)
         self.done: set[str] = ctx.done
         ctx.emit = self._emit_state
@@ -298,7 +312,12 @@ class Runner:
             actual = self.ctx.nav.actual if self.ctx.nav is not None else None
             if actual is not None:
                 actual.event = node
-            data = HANDLERS[node.kind](self.ctx, node)
+            if node.name in self.skip:  # reported as skipped, with the reason; the run goes on
+                data = {"skipped": self.skip[node.name]}
+                self.result.warnings.append({"message": self.skip[node.name], "et": v.et, "utc": et_to_iso(v.et),
+                                             "code": "skipped"})
+            else:
+                data = HANDLERS[node.kind](self.ctx, node)
             if actual is not None:
                 actual.after_event(self.ctx, node, data, before)
             self.done.add(node.name)

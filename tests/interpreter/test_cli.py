@@ -247,14 +247,21 @@ def test_usage_errors_exit_2():
     assert mis("frobnicate").returncode == 2
 
 
-def test_kinds_and_modes_that_cannot_run_together_are_refused_before_the_run(tmp_path):
+def test_events_a_mode_cannot_run_are_skipped_said_up_front_and_reported(tmp_path):
+    """Every mode runs every valid scenario (issue 14, finding 7): an event the mode cannot run
+    (quasi_linear outside simulation, eigen without a covariance) is announced before the run as
+    a positioned warning and reported as skipped; what no mode can run is refused (exit 1)."""
     path = tmp_path / "e.mis"
     text = (SCENARIOS / "translunar_coast.mis").read_text() + "quasi_linear q1 at T0 + 1 h\neigen e1 at T0 + 1 h\n"
     path.write_text(text)
     r = mis("run", str(path), "--out", str(tmp_path / "o"))
-    assert r.returncode == 1
-    assert "quasi_linear 'q1' needs simulate mode (--mode simulate)" in r.stderr
-    assert "eigen 'e1' needs covariance mode (--mode covariance)" in r.stderr
+    assert r.returncode == 0, r.stderr
+    n = len(text.splitlines())
+    assert f"{path}:{n - 1}:1: warning: skipped in nominal mode: quasi_linear 'q1'" in r.stderr
+    assert f"{path}:{n}:1: warning: skipped in nominal mode: eigen 'e1'" in r.stderr
+    events = {e["name"]: e for e in json.loads((tmp_path / "o" / "summary.json").read_text())["events"]}
+    assert "simulate or montecarlo mode" in events["q1"]["skipped"]
+    assert "covariance or simulate mode" in events["e1"]["skipped"]
     bare = tmp_path / "bare.mis"
     bare.write_text((SCENARIOS / "translunar_coast.mis").read_text().replace(
         "  covariance diag(1 km, 1 km, 1 km, 1 m/s, 1 m/s, 1 m/s)\n", ""))

@@ -109,3 +109,21 @@ def test_bad_monte_carlo_input_is_a_clear_error(scenario, tmp_path):
     r = mis("run", str(scenario), "--out", str(tmp_path / "y"), "--scheduler", "tcp://127.0.0.1:9", "--samples", "2")
     assert r.returncode == 1 and "cannot reach the Dask scheduler" in r.stderr
     assert not (tmp_path / "y" / "samples.duckdb").exists()
+
+
+def test_an_eigen_event_is_skipped_up_front_and_reported_skipped(tmp_path):
+    """Issue 14, finding 7: a Monte Carlo of a scenario with an `eigen` event used to fail after all
+    its samples ("eigen 'e' needs covariance mode", exit 3). The run says before it starts that
+    the event is skipped (a positioned warning), finishes ok, and reports the event as skipped.
+    Truth: the samples are all ok (0 failures) and the event is in the summary with the reason."""
+    path = tmp_path / "eig.mis"
+    path.write_text(SCENARIO.replace("maneuver tcm at T0 + 8 h", "eigen ell at T0 + 3 h\nmaneuver tcm at T0 + 8 h"))
+    r = mis("run", str(path), "--out", str(tmp_path / "o"), "--samples", "4", "--workers", "1")
+    assert r.returncode == 0, r.stderr
+    assert f"{path}:17:1: warning: skipped in montecarlo mode: eigen 'ell'" in r.stderr
+    assert r.stderr.index("warning: skipped") < r.stderr.index("montecarlo run ok")
+    summary = json.loads((tmp_path / "o" / "summary.json").read_text())
+    assert summary["status"] == "ok" and summary["montecarlo"]["failures"] == 0
+    (ell,) = [e for e in summary["events"] if e["name"] == "ell"]
+    assert "covariance or simulate mode" in ell["skipped"]
+    assert [w["code"] for w in summary["warnings"]] == ["skipped"]

@@ -25,7 +25,7 @@ from mis.interpreter.graph import EventGraph, Node
 from mis.interpreter.handlers import HANDLERS
 from mis.interpreter.model.scenario import Scenario
 from mis.interpreter.navigation import NavigationError
-from mis.interpreter.simulation import simulation_summary
+from mis.interpreter.simulation import label_final, label_record, simulation_summary
 from mis.stdlib.ephemeris import EphemerisRangeError
 from mis.stdlib.propagators.base import Arc, EventSpec, PropagationError
 from mis.stdlib.timescales import et_to_iso
@@ -324,6 +324,8 @@ class Runner:
             node.executed = True
             self.graph.pin(node.name, node.et if node.et is not None else v.et)  # offsets count from here
             record = {"name": node.name, "kind": node.kind, "et": v.et, "utc": et_to_iso(v.et), **data}
+            if self.ctx.sample is not None:  # simulate: actual, estimated and error, each labelled
+                record = label_record(self.ctx, record)
             self._emit_event(record)
             changed = before is None or not np.array_equal(before, v.x)
             if changed and before is not None:
@@ -372,5 +374,7 @@ class Runner:
                 "mass_kg": v.mass,
                 "elements": vehicle_elements(self.ctx, v),
             }
+            if self.ctx.sample is not None:
+                self.result.final = label_final(self.ctx, self.result.final)
         for r in self.recorders:
             r.finish(self.result)

@@ -38,6 +38,7 @@ from mis.interpreter.navigation import CovarianceLayer, NavigationError
 from mis.stdlib import bplane, estimation
 from mis.stdlib.environment import Environment
 from mis.stdlib.execution import ExecutionErrorModel, sample_execution_errors
+from mis.stdlib.propagators.base import PropagationError
 from mis.stdlib.timescales import et_to_iso
 
 FREE_SPACE_STEP = 3600.0  # s: the longest piece an unmodeled acceleration is integrated over in free space
@@ -340,3 +341,92 @@ def simulation_summary(ctx: Any, v: Any) -> dict[str, Any]:
         if out["divergence"]["start_et"] is not None:
             out["divergence"]["start_utc"] = et_to_iso(out["divergence"]["start_et"])
     return out
+
+
+# -- what every number of a sample is: actual, estimated or error (issue 14, finding 4) -----------
+
+ELEMENT_ERRORS = ("a_km", "e", "i_deg", "raan_deg", "argp_deg", "rp_km", "ra_km", "r_km")
+BPLANE_ERRORS = ("bdt_km", "bdr_km", "b_km", "ltof_s", "c3_km2_s2", "v_inf_km_s", "rp_km")
+ANGLES = ("raan_deg", "argp_deg", "i_deg")
+
+
+def differences(estimated: dict[str, Any], actual: dict[str, Any], keys: tuple[str, ...]) -> dict[str, float]:
+    """estimated − actual for each number both have (angles wrapped to (−180, 180])."""
+    out: dict[str, float] = {}
+    for k in keys:
+        a, b = estimated.get(k), actual.get(k)
+        if isinstance(a, (int, float)) and isinstance(b, (int, float)) and math.isfinite(a) and math.isfinite(b):
+            d = float(a) - float(b)
+            out[k] = -((-d + 180.0) % 360.0 - 180.0) if k in ANGLES else d
+    return out
+
+
+def flown(sample: SampleLayer, t0: float, x: np.ndarray, t1: float) -> np.ndarray:
+    """The actual state carried from t0 to t1 by the actual dynamics and the unmodeled accelerations
+    (as SampleLayer.advance, without the dynamic noise's kicks, so no random number is drawn)."""
+    for a, b in sample._pieces(t0, t1) if t1 != t0 else ():
+        arc = sample.actual_propagator.propagate(a, x, b)
+        if arc.stopped_by is not None and arc.t1 != b:
+            raise NavigationError(f"the actual trajectory hits {arc.stopped_by.spec.body} at {et_to_iso(arc.t1)}",
+                                  arc.t1, "actual")
+        x = arc.x1 + sample._unmodeled(a, b)
+    return x
+
+
+def label_record(ctx: Any, record: dict[str, Any]) -> dict[str, Any]:
+    """A simulated sample's event record with every orbit number labelled: `elements` and `bplane`
+    of the actual (flown) trajectory, `estimated_elements` and `estimated_bplane` of the filter's
+    estimate X̂ = X̃ + δX̂ (the B-plane with the filter's σ), and `elements_error`, `bplane_error`
+    = estimated − actual. At the event's epoch, or at a prediction's `to_et` (the actual carried
+    there without noise, the estimate by the assumed propagator). Elements use the assumed GM for
+    both, so their difference is the state's error alone. Records without elements are unchanged."""
+    from mis.interpreter.context import Vehicle, bplane_record, vehicle_elements
+
+    sample, v = ctx.sample, ctx.vehicle
+    if sample is None or sample.x_actual is None or v.x is None or not isinstance(record.get("elements"), dict):
+        return record
+    center = record["elements"].get("center")
+    t = record.get("to_et", v.et)
+    x_hat = v.x + sample.dx_hat[:6]
+    try:
+        x_act = flown(sample, v.et, sample.x_actual.copy(), t)
+        if t != v.et:
+            x_hat = ctx.propagator.propagate(v.et, x_hat, t).x1
+    except (PropagationError, NavigationError, ValueError) as e:  # a prediction one of them cannot reach
+        record["elements_error"] = None
+        record["labelling"] = f"no actual/estimated states at {et_to_iso(t)}: {e}"
+        return record
+    actual = vehicle_elements(ctx, Vehicle(v.name, t, x_act, v.mass), center)
+    estimated = vehicle_elements(ctx, Vehicle(v.name, t, x_hat, v.mass), center)
+    record = {**record, "elements": actual, "estimated_elements": estimated,
+              "elements_error": differences(estimated, actual, ELEMENT_ERRORS)}
+    b = record.get("bplane")
+    if isinstance(b, dict) and b.get("center"):
+        pole = b.get("pole", "ecliptic")
+        b_act = bplane_record(ctx, b["center"], t, x_act, pole)
+        b_est = bplane_record(ctx, b["center"], t, x_hat, pole)
+        sigmas = {k: val for k, val in b.items() if k.startswith(("sigma_", "rho", "smaa", "smia", "theta"))
+                  or k == "control"}
+        record["bplane"] = b_act
+        record["estimated_bplane"] = {**b_est, **sigmas} if b_est is not None else None
+        record["bplane_error"] = differences(b_est, b_act, BPLANE_ERRORS) if b_est and b_act else None
+    return record
+
+
+def label_final(ctx: Any, final: dict[str, Any]) -> dict[str, Any]:
+    """The final state of a simulated sample: r_km, v_km_s and elements of the actual trajectory,
+    estimated_* of the filter's estimate, elements_error = estimated − actual."""
+    sample, v = ctx.sample, ctx.vehicle
+    if sample is None or sample.x_actual is None or v.x is None:
+        return final
+    from mis.interpreter.context import Vehicle, vehicle_elements
+
+    x_hat = v.x + sample.dx_hat[:6]
+    center = (final.get("elements") or {}).get("center")
+    actual = vehicle_elements(ctx, Vehicle(v.name, v.et, sample.x_actual, v.mass), center)
+    estimated = vehicle_elements(ctx, Vehicle(v.name, v.et, x_hat, v.mass), center)
+    out_act, out_est = ctx.to_output(sample.x_actual, v.et), ctx.to_output(x_hat, v.et)
+    return {**final, "r_km": [float(c) for c in out_act[:3]], "v_km_s": [float(c) for c in out_act[3:]],
+            "elements": actual, "estimated_r_km": [float(c) for c in out_est[:3]],
+            "estimated_v_km_s": [float(c) for c in out_est[3:]], "estimated_elements": estimated,
+            "elements_error": differences(estimated, actual, ELEMENT_ERRORS)}

@@ -8,7 +8,11 @@ What a sample result holds (the executor's contract, interpreter/montecarlo.py)
 as in summary.json), "final": {...}}``, where an EVENT may have
 
 - ``dv_m_s``, ``fuel_kg``, ``burn_s``: numbers;
-- ``bplane``: ``{"bdt_km", "bdr_km", "ltof_s", "c3_km2_s2", "v_inf_km_s"}`` as in summary.json;
+- ``bplane``: ``{"bdt_km", "bdr_km", "ltof_s", "c3_km2_s2", "v_inf_km_s"}`` as in summary.json (of the
+  actual trajectory in a simulated sample), ``estimated_bplane`` (the filter's estimate) and
+  ``bplane_error`` (estimated − actual) alike;
+- ``elements``, ``estimated_elements``, ``elements_error``: osculating elements of the actual
+  trajectory, of the estimate, and their difference (``a_km``, ``e``, ``i_deg``, ``rp_km``, ...);
 - ``target_errors``: ``{GROUP: {QUANTITY: number}}``, e.g. ``{"nav": {"bdt_km": .., "bdr_km": ..},
   "ex": {...}, "tot": {...}}`` (STEAP's ε_nav, ε_ex, ε_tot); a flat ``{QUANTITY: number}`` is the group
   ``"total"``.
@@ -286,13 +290,44 @@ def event_statistics(results: Sequence[Mapping[str, Any]]) -> dict[str, dict[str
             stats = describe(e.get(q) for e in events)
             if stats is not None:
                 entry[q] = stats
-        bplane = _bplane_statistics([e["bplane"] for e in events if isinstance(e.get("bplane"), Mapping)])
-        if bplane is not None:
-            entry["bplane"] = bplane
+        for key in ("bplane", "estimated_bplane", "bplane_error"):
+            bplane = _bplane_statistics([e[key] for e in events if isinstance(e.get(key), Mapping)])
+            if bplane is not None:
+                entry[key] = bplane
+        for key in ("elements", "estimated_elements", "elements_error"):
+            elements = element_statistics([e.get(key) for e in events])
+            if elements:
+                entry[key] = elements
         groups = _target_error_groups(events)
         if groups:
             entry["target_errors"] = {g: _group_statistics(rows) for g, rows in groups.items()}
         out[name] = entry
+    return out
+
+
+def element_statistics(rows: Iterable[Any]) -> dict[str, Any]:
+    """describe() of each number of a set of element records (``rp_km``, ``a_km``, ...): the perilune
+    and orbit of the actual trajectory, of the estimate, or of their difference."""
+    rows = [r for r in rows if isinstance(r, Mapping)]
+    keys = dict.fromkeys(k for r in rows for k, v in r.items() if isinstance(v, (int, float))
+                         and not isinstance(v, bool))
+    out = {}
+    for k in keys:
+        stats = describe(r.get(k) for r in rows)
+        if stats is not None:
+            out[k] = stats
+    return out
+
+
+def final_statistics(results: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
+    """The final orbit over the ok samples: of the actual trajectory (``elements``), of the estimate
+    and of the estimation error."""
+    finals = [r.get("final") or {} for r in results if r.get("status") == "ok"]
+    out: dict[str, Any] = {"n": len(finals)}
+    for key in ("elements", "estimated_elements", "elements_error"):
+        stats = element_statistics(f.get(key) for f in finals)
+        if stats:
+            out[key] = stats
     return out
 
 
@@ -377,7 +412,7 @@ def montecarlo_summary(results: Sequence[Mapping[str, Any]], seed: int, criteria
         "samples": len(results), "seed": seed, "failures": sum(1 for r in results if r.get("status") != "ok"),
         "failure_reasons": failure_reasons(results), "success": success(results, criteria, confidence),
         "diverged": sum(1 for r in results if (r.get("simulation") or {}).get("diverged")),
-        "events": event_statistics(results)}
+        "events": event_statistics(results), "final": final_statistics(results)}
     probes = probe_statistics(results, confidence)
     if probes:
         block["probes"] = probes
@@ -426,7 +461,9 @@ def sigma_ratio_bounds(n: int, confidence: float = 0.95) -> tuple[float, float]:
 def compare_with_covariance(block: Mapping[str, Any], covariance_summary: Mapping[str, Any],
                             confidence: float = 0.95) -> dict[str, Any]:
     """Monte Carlo σ over covariance mode's predicted σ, event by event, where both exist: the B-plane
-    (sigma_bdt_km, sigma_bdr_km, sigma_ltof_s, sigma_c3_km2_s2), the ΔV magnitude (sigma_dv_m_s), each
+    (sigma_bdt_km, sigma_bdr_km, sigma_ltof_s, sigma_c3_km2_s2) of the actual trajectories against the
+    control covariance's (`bplane.*`) and of the estimation error against the knowledge covariance's
+    (`bplane_error.*`), the ΔV magnitude (sigma_dv_m_s), each
     target-error group's σ (covariance events carrying target_errors: {GROUP: {"sigma": {Q: σ}}}), and
     the mean |ΔV| over the Hoffman–Young statistical ΔV (dv_stat_m_s).
 
@@ -441,12 +478,18 @@ def compare_with_covariance(block: Mapping[str, Any], covariance_summary: Mappin
         if ce is None:
             continue
         entry: dict[str, Any] = {}
-        mb, cb = mc.get("bplane"), ce.get("bplane")
-        if isinstance(mb, Mapping) and isinstance(cb, Mapping):
-            for key in ("sigma_bdt_km", "sigma_bdr_km", "sigma_ltof_s", "sigma_c3_km2_s2"):
-                c = _sigma_comparison(mb.get(key), cb.get(key), mb.get("n", 0), confidence)
-                if c is not None:
-                    entry[f"bplane.{key}"] = c
+        cb = ce.get("bplane")
+        if isinstance(cb, Mapping):
+            # like with like: the actual B-plane's dispersion is the control (delivery) covariance's,
+            # the estimation error's is the knowledge covariance's (STEAP P_C, P_K)
+            for mc_key, predicted in (("bplane", cb.get("control")), ("bplane_error", cb)):
+                mb = mc.get(mc_key)
+                if not isinstance(mb, Mapping) or not isinstance(predicted, Mapping):
+                    continue
+                for key in ("sigma_bdt_km", "sigma_bdr_km", "sigma_ltof_s", "sigma_c3_km2_s2"):
+                    c = _sigma_comparison(mb.get(key), predicted.get(key), mb.get("n", 0), confidence)
+                    if c is not None:
+                        entry[f"{mc_key}.{key}"] = c
         dv = mc.get("dv_m_s")
         if isinstance(dv, Mapping):
             c = _sigma_comparison(dv.get("sigma"), ce.get("sigma_dv_m_s"), dv.get("n", 0), confidence)

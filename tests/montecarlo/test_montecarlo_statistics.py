@@ -157,7 +157,7 @@ def test_comparison_with_covariance_mode_flags_a_wrong_prediction():
     sigma_r = 1.5 * np.std(x["b"][:, 1], ddof=1)  # far outside them
     covariance = {"events": [
         {"name": "mc1", "kind": "midcourse", "dv_stat_m_s": float(np.mean(x["dv"])), "sigma_dv_m_s": 5.0,
-         "bplane": {"sigma_bdt_km": sigma_t, "sigma_bdr_km": sigma_r},
+         "bplane": {"control": {"sigma_bdt_km": sigma_t, "sigma_bdr_km": sigma_r}},
          "target_errors": {"tot": {"sigma": {"bdt_km": 2.0, "bdr_km": 1.0}}}},
         {"name": "other", "kind": "predict"}]}
     cmp = st.compare_with_covariance(block, covariance)["events"]

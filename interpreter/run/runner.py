@@ -26,7 +26,7 @@ from mis.interpreter.frontend.model.kinds import EVENT_KINDS, MODES, STATISTICAL
 from mis.interpreter.run.handlers import HANDLERS
 from mis.interpreter.frontend.model.scenario import Scenario
 from mis.interpreter.navigation.covariance import NavigationError
-from mis.interpreter.navigation.simulation import simulation_summary
+from mis.interpreter.navigation.simulation import label_final, label_record, simulation_summary
 from mis.stdlib.ephemeris import EphemerisRangeError
 from mis.stdlib.propagators.base import Arc, EventSpec, PropagationError
 from mis.stdlib.timescales import et_to_iso
@@ -53,13 +53,14 @@ class Recorder(Protocol):
 class RunResult:
     scenario: str
     mode: str
-    status: str  # 'ok' | 'failed'
+    status: str  # 'ok' | 'failed' | 'diverged' (simulate: the run ended, but its filter diverged)
     events: list[dict[str, Any]] = field(default_factory=list)
     final: dict[str, Any] = field(default_factory=dict)
     failure: dict[str, Any] | None = None
     navigation: dict[str, Any] | None = None  # covariance mode: the measurements processed
     simulation: dict[str, Any] | None = None  # simulate mode: the sample's consistency and errors
     montecarlo: dict[str, Any] | None = None  # montecarlo mode: the statistics of the samples
+    warnings: list[dict[str, Any]] = field(default_factory=list)  # {"message", "et", "utc"}: results to heed
 
 
 def unsupported(s: Scenario, mode: str) -> list[Diagnostic]:
@@ -68,11 +69,6 @@ def unsupported(s: Scenario, mode: str) -> list[Diagnostic]:
     if mode not in MODES:
         out.append(Diagnostic(f"run mode '{mode}' is not available yet; this version runs "
                               + " and ".join(f"'{m}'" for m in MODES), s.mission.span_of("mode"), code="unsupported"))
-    for e in s.events:  # kinds that do not run in this mode (their declaration, model/kinds.py)
-        modes = EVENT_KINDS[e.kind].modes
-        if mode not in modes:
-            out.append(Diagnostic(f"{e.kind} '{e.name}' needs {modes[0]} mode (--mode {modes[0]})", e.span_of(),
-                                  code="unsupported", hints=("it runs in " + ", ".join(modes) + " mode",)))
     if mode in STATISTICAL:
         for e in s.events:
             if e.kind == "initial" and e.covariance is None:
@@ -82,10 +78,30 @@ def unsupported(s: Scenario, mode: str) -> list[Diagnostic]:
     return out
 
 
+def skipped_events(s: Scenario, mode: str) -> dict[str, str]:
+    """The events a run in `mode` passes over, with the reason: every mode runs every valid
+    scenario, and says up front (skip_warnings) what it leaves out. An event kind runs in the modes
+    its declaration names (interpreter/frontend/model/kinds.py) and is skipped in the others."""
+    out = {}
+    for e in s.events:
+        kind = EVENT_KINDS[e.kind]
+        if mode not in kind.modes:
+            out[e.name] = f"{e.kind} '{e.name}' " + kind.skipped.format(mode=mode, modes=" or ".join(kind.modes))
+    return out
+
+
+def skip_warnings(s: Scenario, mode: str) -> list[Diagnostic]:
+    """skipped_events as positioned warnings, for the CLI to print before the run."""
+    events = {e.name: e for e in s.events}
+    return [Diagnostic(f"skipped in {mode} mode: {why}", events[name].span_of(), severity="warning", code="skipped")
+            for name, why in skipped_events(s, mode).items()]
+
+
 class Runner:
     def __init__(self, ctx: RunContext, graph: EventGraph, recorders: Sequence[Recorder]):
         self.ctx = ctx
         self.graph = graph
+        self.skip = skipped_events(ctx.scenario, ctx.mode)
         self.recorders = list(recorders)
         self.done: set[str] = ctx.done
         ctx.emit = self._emit_state
@@ -287,12 +303,20 @@ class Runner:
             actual = self.ctx.nav.actual if self.ctx.nav is not None else None
             if actual is not None:
                 actual.event = node
-            data = HANDLERS[node.kind](self.ctx, node)
+            if node.name in self.skip:  # reported as skipped, with the reason; the run goes on
+                data = {"skipped": self.skip[node.name]}
+                self.result.warnings.append({"message": self.skip[node.name], "et": v.et, "utc": et_to_iso(v.et),
+                                             "code": "skipped"})
+            else:
+                data = HANDLERS[node.kind](self.ctx, node)
             if actual is not None:
                 actual.after_event(self.ctx, node, data, before)
             self.done.add(node.name)
             node.executed = True
+            self.graph.pin(node.name, node.et if node.et is not None else v.et)  # offsets count from here
             record = {"name": node.name, "kind": node.kind, "et": v.et, "utc": et_to_iso(v.et), **data}
+            if self.ctx.sample is not None:  # simulate: actual, estimated and error, each labelled
+                record = label_record(self.ctx, record)
             self._emit_event(record)
             changed = before is None or not np.array_equal(before, v.x)
             if changed and before is not None:
@@ -303,6 +327,18 @@ class Runner:
                     r.state(v.name, v.et, self.ctx.to_output(v.x, v.et))
             if node.kind == "terminate":
                 return
+
+    def _flag_divergence(self, div: dict[str, Any] | None) -> None:
+        """A diverged filter (STEAP §6.4, statistics.divergence) is a result, not a success: the
+        run's status becomes 'diverged' and a warning names the epoch where it began."""
+        if not div or not div.get("diverged") or self.result.status != "ok":
+            return
+        self.result.status = "diverged"
+        k = div.get("max_abs_ratio")
+        self.result.warnings.append({
+            "message": f"the filter diverged at {div.get('start_utc')}: {div['rule']} (largest finite |K| "
+                       f"{'none' if k is None else f'{k:.3g}'}); the estimate after it is not to be trusted",
+            "et": div.get("start_et"), "utc": div.get("start_utc"), "code": "diverged"})
 
     def _finish(self) -> None:
         v = self.ctx.vehicle
@@ -320,6 +356,7 @@ class Runner:
                     "actual": nav.actual.sigmas()}
         if self.ctx.sample is not None and v.x is not None and self.ctx.sample.x_actual is not None:
             self.result.simulation = simulation_summary(self.ctx, v)
+            self._flag_divergence(self.result.simulation.get("divergence"))
         if v.x is not None:
             self.result.final = {
                 "vehicle": v.name, "et": v.et, "utc": et_to_iso(v.et), "center": self.ctx.output_center,
@@ -328,5 +365,7 @@ class Runner:
                 "mass_kg": v.mass,
                 "elements": vehicle_elements(self.ctx, v),
             }
+            if self.ctx.sample is not None:
+                self.result.final = label_final(self.ctx, self.result.final)
         for r in self.recorders:
             r.finish(self.result)

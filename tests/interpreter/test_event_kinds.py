@@ -11,7 +11,7 @@ from mis.interpreter.frontend.model import kinds
 from mis.interpreter.frontend.model.scenario import EVENT_CLASSES, Event
 from mis.interpreter.frontend.session import check_text
 from mis.interpreter.run.handlers import HANDLERS
-from mis.interpreter.run.runner import unsupported
+from mis.interpreter.run.runner import skipped_events
 
 
 def test_the_written_kinds_are_the_grammar_event_keywords():
@@ -43,12 +43,12 @@ terminate at T0 + 3 h
 """
 
 
-def test_mode_refusals_follow_each_kinds_declared_modes():
+def test_each_kind_is_skipped_outside_its_declared_modes():
     scenario = check_text(TEXT, "k.mis").loaded.scenario
     for mode in kinds.MODES:
-        refused = {d.message.split("'")[1] for d in unsupported(scenario, mode)}
         expected = {e.name for e in scenario.events if mode not in kinds.EVENT_KINDS[e.kind].modes}
-        assert refused == expected, mode
-    assert {d.message for d in unsupported(scenario, "nominal")} == {
-        "eigen 'ell' needs covariance mode (--mode covariance)",
-        "quasi_linear 'ql' needs simulate mode (--mode simulate)"}
+        assert set(skipped_events(scenario, mode)) == expected, mode
+    assert set(skipped_events(scenario, "nominal")) == {"ell", "ql"}
+    assert set(skipped_events(scenario, "montecarlo")) == {"ell"}
+    assert set(skipped_events(scenario, "covariance")) == {"ql"}
+    assert skipped_events(scenario, "simulate") == {}

@@ -16,7 +16,7 @@ from importlib import import_module
 from typing import Any
 
 MODES = ("nominal", "covariance", "simulate", "montecarlo")
-STATISTICAL = ("covariance", "simulate", "montecarlo")
+STATISTICAL = ("covariance", "simulate", "montecarlo")  # the modes with a covariance
 
 
 @dataclass(frozen=True)
@@ -26,6 +26,7 @@ class EventKind:
     handler: str  # "module:function", imported when a run needs it
     modes: tuple[str, ...] = MODES
     written: bool = True  # a keyword of the language; False: created by handlers only
+    skipped: str = "does not run in {mode} mode (it runs in {modes} mode)"  # why, in the other modes
 
     def load(self) -> Callable[..., dict[str, Any]]:
         module, _, fn = self.handler.partition(":")
@@ -35,15 +36,18 @@ class EventKind:
 EVENT_KINDS: dict[str, EventKind] = {}
 
 
-def event_kind(handler: str, modes: tuple[str, ...] = MODES, written: bool = True) -> Callable[[type], type]:
-    """Register the decorated model class as the event kind its `kind` field names."""
+def event_kind(handler: str, modes: tuple[str, ...] = MODES, written: bool = True, skipped: str | None = None,
+               ) -> Callable[[type], type]:
+    """Register the decorated model class as the event kind its `kind` field names: it runs in
+    `modes` and is skipped in the others, with `skipped` as the reason ({mode}, {modes})."""
     for m in modes:
         if m not in MODES:
             raise ValueError(f"unknown run mode {m!r}")
 
     def register(cls: type) -> type:
         name = cls.model_fields["kind"].default
-        EVENT_KINDS[name] = EventKind(name, cls, handler, tuple(modes), written)
+        EVENT_KINDS[name] = EventKind(name, cls, handler, tuple(modes), written,
+                                      skipped or EventKind.skipped)
         return cls
 
     return register

@@ -14,7 +14,7 @@ from pydantic import Field, ValidationInfo, field_validator, model_validator
 from mis.interpreter.frontend import plugins
 from mis.stdlib import catalog
 from mis.interpreter.frontend.model.base import Dim, Flag, MisModel, Ref
-from mis.interpreter.frontend.model.kinds import STATISTICAL, event_kind, written
+from mis.interpreter.frontend.model.kinds import event_kind, written
 from mis.interpreter.frontend.model.types import (
     C3,
     GM,
@@ -635,7 +635,9 @@ class PredictEvent(EventBase):
         "ecliptic", description="B-plane reference pole: the J2000 ecliptic (STEAP) or the body's equator.")
 
 
-@event_kind("mis.interpreter.run.handlers.basic:handle_eigen", modes=STATISTICAL)
+@event_kind("mis.interpreter.run.handlers.basic:handle_eigen", modes=("covariance", "simulate"),
+            skipped="reports a covariance's principal axes, which the trajectory a {mode} run reports does "
+                    "not carry (run it in {modes} mode)")
 class EigenEvent(EventBase):
     """Principal axes of the position and velocity covariance."""
 
@@ -643,7 +645,9 @@ class EigenEvent(EventBase):
     sigma: Literal[1, 3] = 1
 
 
-@event_kind("mis.interpreter.run.handlers.basic:handle_quasi_linear", modes=("simulate", "montecarlo"))
+@event_kind("mis.interpreter.run.handlers.basic:handle_quasi_linear", modes=("simulate", "montecarlo"),
+            skipped="re-centres a simulated filter's nominal, which a {mode} run does not have (run it in "
+                    "{modes} mode)")
 class QuasiLinearEvent(EventBase):
     """Re-centre the most recent nominal on the estimate (SIMUL Q-L event, (6.14))."""
 

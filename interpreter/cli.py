@@ -85,6 +85,11 @@ def list_examples() -> None:
         typer.echo(f"{name:32s} {path}")
 
 
+AllowRead = Annotated[list[Path] | None, typer.Option(
+    "--allow-read", metavar="DIR", help="A folder outside the scenario's own folder tree that the files the "
+    "scenario names (state opm) may be read from; repeatable.")]
+
+
 def _print_diagnostics(diags: list[Diagnostic], source: Source) -> None:
     if diags:
         _err(render_all(diags, source))
@@ -107,6 +112,9 @@ def run(
     scheduler: Annotated[str | None, typer.Option(help="montecarlo: a Dask scheduler address.")] = None,
     resume: Annotated[bool, typer.Option("--resume", help="montecarlo: run only the samples missing "
                                                           "from OUT/samples.duckdb.")] = False,
+    allow_read: AllowRead = None,
+    force_workers: Annotated[bool, typer.Option("--force-workers", help="montecarlo: start more workers "
+                                                                        "than this machine has cores.")] = False,
 ) -> None:
     """Run a scenario; write OUT/run.mcap and OUT/summary.json."""
     from mis.interpreter.session import check_file
@@ -129,7 +137,7 @@ def run(
         file = found[name]
         if example is None:
             _err(f"no FILE given: running the shipped example '{name}' ({file})")
-    checked = check_file(file)
+    checked = check_file(file, allow_read or ())
     _print_diagnostics(checked.diagnostics, checked.source)
     if not checked.ok:
         raise typer.Exit(EXIT_INPUT)
@@ -152,7 +160,7 @@ def run(
     if run_mode == "montecarlo":
         result = _montecarlo(scenario, out_dir, samples if samples is not None else (mc_block.samples if mc_block else 100),
                              seed, workers if workers is not None else (mc_block.workers if mc_block else None),
-                             scheduler, resume)
+                             scheduler, resume, force_workers)
     else:
         with ProgressRecorder(scenario) as progress:
             result = execute(scenario, run_mode, out_dir, [progress], seed=seed)
@@ -168,13 +176,19 @@ def run(
 
 
 def _montecarlo(scenario, out_dir: Path, samples: int, seed: int, workers: int | None, scheduler: str | None,
-                resume: bool):
+                resume: bool, force_workers: bool = False):
     from mis.interpreter.execute import run_montecarlo
-    from mis.interpreter.montecarlo import MonteCarloError
+    from mis.interpreter.montecarlo import MonteCarloError, default_workers
 
     if samples <= 0:
         _err(f"error: --samples must be a positive number, not {samples}")
         raise typer.Exit(EXIT_USAGE)
+    cores = default_workers()
+    if workers is not None and workers > cores and scheduler is None and not force_workers:
+        # more processes than cores only contend for them (and for memory): the run is no faster
+        _err(f"note: {workers} workers capped at the {cores} core(s) this process may use "
+             f"(--force-workers starts {workers})")
+        workers = cores
     try:
         return run_montecarlo(scenario, out_dir, samples=samples, seed=seed, workers=workers,
                               scheduler=scheduler, resume=resume)
@@ -220,6 +234,7 @@ def check(
     format: Annotated[CheckFormat, typer.Option(
         "--format", help="human; json for tools; github for GitHub Actions annotations (docs/ci.md)."
     )] = CheckFormat.human,
+    allow_read: AllowRead = None,
 ) -> None:
     """Validate scenarios against the language and the model; exit 1 if any has an error."""
     from mis.interpreter.session import check_file
@@ -229,7 +244,7 @@ def check(
                                                    for m in missing]
     sources: dict[str, Source] = {}
     for path in found:
-        checked = check_file(path)
+        checked = check_file(path, allow_read or ())
         results.append((str(path), checked.diagnostics))
         sources[str(path)] = checked.source
     if not found and not missing:
@@ -266,6 +281,7 @@ def export(
     format: Annotated[str, typer.Option("--format", help="json (the scenario model) or oem (a run's "
                                                          "trajectory as a CCSDS OEM).")] = "json",
     time_system: Annotated[str, typer.Option("--time-system", help="oem: UTC or TDB.")] = "UTC",
+    allow_read: AllowRead = None,
 ) -> None:
     """Write a scenario's model as JSON (valid against `mis schema`), or a run's trajectory as an OEM."""
     from mis.interpreter.session import check_file
@@ -276,7 +292,7 @@ def export(
     if format != "json":
         _err(f"error: unknown format '{format}'; use json or oem")
         raise typer.Exit(EXIT_USAGE)
-    checked = check_file(file)
+    checked = check_file(file, allow_read or ())
     _print_diagnostics(checked.diagnostics, checked.source)
     if not checked.ok:
         raise typer.Exit(EXIT_INPUT)

@@ -6,15 +6,17 @@ as ICRF: the frame bias between them is about 20 mas), its centre (a body mis kn
 (TIME_SYSTEM UTC, TAI, TT or TDB) and its covariance. The epoch becomes the event's time when
 the event has none, and must equal it (to 1 ms) when it has one; the covariance becomes the
 event's when the event declares none. A file that cannot be used is a diagnostic at the file
-name, with the message's own problems as hints `FILE:LINE:COLUMN: ...`.
+name, with the message's own problems as hints `FILE:LINE:COLUMN: ...` (never the file's
+content). The file is read under the scenario's file policy (interpreter/files.py): inside
+the scenario's folder tree or a granted folder, a regular file of at most 16 MiB.
 """
 
 from __future__ import annotations
 
 import math
-from pathlib import Path
 
 from mis.interpreter.diagnostics import Diagnostic, Span
+from mis.interpreter.files import FilePolicy, FileRefused
 from mis.interpreter.graph import build
 from mis.interpreter.model.scenario import CartesianState, InitialEvent, OpmState, Scenario
 from mis.interpreter.model.types import Covariance, Epoch, TimeSpec
@@ -26,16 +28,11 @@ FRAMES = ("ICRF", "EME2000")  # EME2000 = ICRF to ~20 mas (the frame bias)
 EPOCH_TOLERANCE = 1e-3  # s
 
 
-def folder_of(path: str) -> Path:
-    """The folder a scenario's relative file names start from: the scenario file's, or the
-    current directory for a text without a file (`<input>`)."""
-    return Path.cwd() if path.startswith("<") else Path(path).parent
-
-
-def resolve(s: Scenario, folder: Path) -> tuple[Scenario, list[Diagnostic]]:
+def resolve(s: Scenario, policy: FilePolicy) -> tuple[Scenario, list[Diagnostic]]:
     """The scenario with each `state opm` replaced by the message's Cartesian state (and its
     epoch and covariance where the event has none), and the diagnostics of the files that
-    cannot be used (their events keep the `opm` state; such a scenario is never run)."""
+    cannot be used (their events keep the `opm` state; such a scenario is never run). Files
+    are read under `policy`."""
     if not any(isinstance(e, InitialEvent) and isinstance(e.state, OpmState) for e in s.events):
         return s, []
     graph = build(s, s.mission.epoch.et)  # the epochs of the events that have a time
@@ -44,15 +41,15 @@ def resolve(s: Scenario, folder: Path) -> tuple[Scenario, list[Diagnostic]]:
     for e in s.events:
         if isinstance(e, InitialEvent) and isinstance(e.state, OpmState):
             node = graph.nodes.get(e.name)
-            e = _resolved(e, folder, node.et if node is not None and e.time is not None else None, diags)
+            e = _resolved(e, policy, node.et if node is not None and e.time is not None else None, diags)
         events.append(e)
     return s.model_copy(update={"events": events}), diags
 
 
-def _resolved(e: InitialEvent, folder: Path, event_et: float | None, diags: list[Diagnostic]) -> InitialEvent:
+def _resolved(e: InitialEvent, policy: FilePolicy, event_et: float | None, diags: list[Diagnostic]) -> InitialEvent:
     state: OpmState = e.state  # type: ignore[assignment]
     span = state.span_of("file")
-    found = _read(state.file, folder, span, diags)
+    found = _read(state.file, policy, span, diags)
     if found is None:
         return e
     opm, text = found
@@ -75,23 +72,16 @@ def _resolved(e: InitialEvent, folder: Path, event_et: float | None, diags: list
     return e.model_copy(update=update)
 
 
-def _read(file: str, folder: Path, span: Span | None, diags: list[Diagnostic]) -> tuple[Opm, str] | None:
-    path = folder / file
+def _read(file: str, policy: FilePolicy, span: Span | None, diags: list[Diagnostic]) -> tuple[Opm, str] | None:
+    """The message a scenario names, read under its file policy (interpreter/files.py); a
+    problem is a diagnostic naming the file, lines and columns, never the file's content."""
     try:
-        text = path.read_bytes().decode("utf-8")
-    except FileNotFoundError:
-        diags.append(Diagnostic(f"no such OPM file: {file}", span, code="opm",
-                                hints=(f"looked for {path.resolve()} (relative to the scenario's folder)",)))
-        return None
-    except IsADirectoryError:
-        diags.append(Diagnostic(f"{file} is a directory, not an OPM file", span, code="opm"))
-        return None
-    except OSError as ex:
-        diags.append(Diagnostic(f"cannot read the OPM file {file}: {ex.strerror}", span, code="opm"))
-        return None
-    except UnicodeDecodeError as ex:
-        diags.append(Diagnostic(f"{file} is not a KVN OPM: not UTF-8 text (byte {ex.start})", span,
-                                code="opm"))
+        text = policy.read_text(file, "OPM file")
+    except FileRefused as ex:
+        hints = ex.hints
+        if ex.reason == "missing":
+            hints = (f"looked for {(policy.folder / file).resolve()} (relative to the scenario's folder)",)
+        diags.append(Diagnostic(ex.message, span, code="opm", hints=hints))
         return None
     try:
         return read_opm(text, file), text

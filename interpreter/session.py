@@ -3,13 +3,15 @@ the language server share (text -> syntax -> model -> event graph -> runner -> r
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
 from mis.interpreter.diagnostics import Diagnostic, Source, has_errors
+from mis.interpreter.files import FilePolicy, FileRefused, read_regular
 from mis.interpreter.graph import EventGraph, build
 from mis.interpreter.load import Loaded, load_json, load_text
-from mis.interpreter.opm_state import folder_of, resolve
+from mis.interpreter.opm_state import resolve
 
 
 @dataclass
@@ -27,15 +29,16 @@ class Checked:
 
 
 def read_source(path: Path) -> tuple[Source | None, list[Diagnostic]]:
-    """The text of a scenario file, or a diagnostic saying why it cannot be read."""
+    """The text of a scenario file, or a diagnostic saying why it cannot be read (a regular
+    file of at most 16 MiB, read without blocking: interpreter/files.py)."""
     try:
-        raw = path.read_bytes()
-    except FileNotFoundError:
-        return None, [Diagnostic(f"no such file: {path}", code="io")]
-    except IsADirectoryError:
-        return None, [Diagnostic(f"{path} is a directory; give a .mis file", code="io")]
-    except OSError as e:
-        return None, [Diagnostic(f"cannot read {path}: {e.strerror}", code="io")]
+        raw = read_regular(path, str(path), "scenario file")
+    except FileRefused as e:
+        if e.reason == "missing":
+            return None, [Diagnostic(f"no such file: {path}", code="io")]
+        if e.reason == "directory":
+            return None, [Diagnostic(f"{path} is a directory; give a .mis file", code="io")]
+        return None, [Diagnostic(e.message, code="io")]
     if b"\x00" in raw:
         return None, [Diagnostic(f"{path} is a binary file, not a .mis scenario", code="binary")]
     try:
@@ -45,20 +48,23 @@ def read_source(path: Path) -> tuple[Source | None, list[Diagnostic]]:
     return Source(text, str(path)), []
 
 
-def check_text(text: str, path: str = "<input>", json_form: bool = False) -> Checked:
+def check_text(text: str, path: str = "<input>", json_form: bool = False, allow: Sequence[str | Path] = (),
+               policy: FilePolicy | None = None) -> Checked:
     """The diagnostics of a scenario's text; `path` is its file, whose folder the files the
-    scenario names (`state opm "x.opm"`) are relative to (for `<input>`: the current directory)."""
+    scenario names (`state opm "x.opm"`) are relative to (for `<input>`: the current directory),
+    and which, with the folders `allow`, are the folders they may be read from (or `policy`)."""
     source = Source(text, path)
-    return finish(source, load_json(text) if json_form else load_text(text))
+    return finish(source, load_json(text) if json_form else load_text(text),
+                  policy or FilePolicy.for_scenario(path, allow))
 
 
-def finish(source: Source, loaded: Loaded) -> Checked:
-    """The steps after loading: the files the scenario names are read (interpreter/opm_state.py),
-    then the event graph is built."""
+def finish(source: Source, loaded: Loaded, policy: FilePolicy | None = None) -> Checked:
+    """The steps after loading: the files the scenario names are read (interpreter/opm_state.py)
+    under `policy` (default: the scenario's folder tree), then the event graph is built."""
     diags = list(loaded.diagnostics)
     graph = None
     if loaded.scenario is not None:
-        scenario, found = resolve(loaded.scenario, folder_of(source.path))
+        scenario, found = resolve(loaded.scenario, policy or FilePolicy.for_scenario(source.path))
         if found or scenario is not loaded.scenario:
             loaded = Loaded(scenario, [*loaded.diagnostics, *found], loaded.document)
             diags.extend(found)
@@ -68,8 +74,9 @@ def finish(source: Source, loaded: Loaded) -> Checked:
     return Checked(source, loaded, graph, diags)
 
 
-def check_file(path: Path) -> Checked:
+def check_file(path: Path, allow: Sequence[str | Path] = ()) -> Checked:
+    """`check_text` of a file; the files it names are read from its folder tree and `allow`."""
     source, diags = read_source(path)
     if source is None:
         return Checked(Source("", str(path)), Loaded(None, diags), None, diags)
-    return check_text(source.text, str(path), json_form=path.suffix == ".json")
+    return check_text(source.text, str(path), json_form=path.suffix == ".json", allow=allow)

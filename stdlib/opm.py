@@ -154,7 +154,7 @@ def read_opm(text: str, name: str = "OPM") -> Opm:
     bad: set[str] = set()
     values: dict[str, str | float] = {}
     where: dict[str, tuple[int, int]] = {}  # keyword -> (line, value column)
-    lines = text.splitlines()
+    lines = kvn_lines(text)
     first = True
     for n, raw in enumerate(lines, start=1):
         stripped = raw.strip()
@@ -163,20 +163,22 @@ def read_opm(text: str, name: str = "OPM") -> Opm:
             continue
         m = _LINE.fullmatch(stripped)
         if m is None:
-            _issue(issues, n, indent, f"expected 'KEYWORD = value', found '{stripped[:40]}'")
+            _issue(issues, n, indent, "expected 'KEYWORD = value', a COMMENT or a blank line")
             continue
         key, value = m["key"], m["value"]
         column = indent + m.start("value")
         if key != key.upper():
-            _issue(issues, n, indent, f"keyword '{key}' must be upper case ('{key.upper()}')")
+            _issue(issues, n, indent, f"keywords are upper case ({key.upper()})" if key.upper() in KEYWORDS
+                   else "keywords are upper case")
             key = key.upper()
         if first and key != "CCSDS_OPM_VERS":
-            _issue(issues, n, indent, f"an OPM starts with CCSDS_OPM_VERS, not {key}")
+            _issue(issues, n, indent, "an OPM starts with CCSDS_OPM_VERS"
+                   + (f", not {key}" if key in KEYWORDS else ""))
         first = False
         if key.startswith("USER_DEFINED_"):
             continue
         if key not in KEYWORDS:
-            _issue(issues, n, indent, f"unknown OPM keyword '{key}'")
+            _issue(issues, n, indent, "not a keyword of an OPM")
             continue
         if key in values and not key.startswith("MAN_"):
             _issue(issues, n, indent, f"{key} given twice (first on line {where[key][0]})")
@@ -188,21 +190,21 @@ def read_opm(text: str, name: str = "OPM") -> Opm:
             if unit is None or u["unit"].strip().lower() != unit.lower():
                 expected = f"[{unit}]" if unit else "no unit"
                 _bad(issues, bad, key, n, indent + m.start("value") + u.start("unit"),
-                     f"{key} has unit [{u['unit']}]; the standard's is {expected}")
+                     f"{key} has a unit other than the standard's, which is {expected}")
                 continue
         if not value:
             _bad(issues, bad, key, n, column, f"{key} has no value")
             continue
         if kind == _NUMBER:
             if not _NUMBER_RE.fullmatch(value):
-                _bad(issues, bad, key, n, column, f"{key} = '{value}' is not a number")
+                _bad(issues, bad, key, n, column, f"{key} is not a number")
                 continue
             values[key] = float(value.replace("d", "e").replace("D", "e"))
         elif kind == _EPOCH:
             try:
                 values[key] = parse_epoch(value)
             except ValueError as e:
-                _bad(issues, bad, key, n, column, f"{key}: {e}")
+                _bad(issues, bad, key, n, column, f"{key}: {_without_text(str(e))}")
                 continue
         else:
             values[key] = value
@@ -228,10 +230,10 @@ def _check_values(values: dict[str, str | float], where: dict[str, tuple[int, in
     version = values.get("CCSDS_OPM_VERS")
     if version is not None and version not in VERSIONS:
         _issue(issues, *where["CCSDS_OPM_VERS"],
-               f"CCSDS_OPM_VERS {version}: this reader knows {', '.join(VERSIONS)}")
+               f"CCSDS_OPM_VERS is not a version this reader knows ({', '.join(VERSIONS)})")
     ts = values.get("TIME_SYSTEM")
     if ts is not None and ts not in TIME_SYSTEMS:
-        _issue(issues, *where["TIME_SYSTEM"], f"TIME_SYSTEM '{ts}' is not a CCSDS time system "
+        _issue(issues, *where["TIME_SYSTEM"], "TIME_SYSTEM is not a CCSDS time system "
                f"({', '.join(TIME_SYSTEMS)})")
     if "TRUE_ANOMALY" in values and "MEAN_ANOMALY" in values:
         _issue(issues, *where["MEAN_ANOMALY"], "give TRUE_ANOMALY or MEAN_ANOMALY, not both")
@@ -256,7 +258,7 @@ def _covariance(values: dict[str, str | float], where: dict[str, tuple[int, int]
         return None
     frame, cov_frame = values.get("REF_FRAME"), values.get("COV_REF_FRAME")
     if cov_frame is not None and cov_frame != frame:
-        _issue(issues, *where["COV_REF_FRAME"], f"COV_REF_FRAME {cov_frame} differs from REF_FRAME {frame}: "
+        _issue(issues, *where["COV_REF_FRAME"], "COV_REF_FRAME differs from REF_FRAME: "
                "give the covariance in REF_FRAME (other frames are not supported)")
         return None
     p = [[0.0] * 6 for _ in range(6)]
@@ -297,9 +299,25 @@ def _eigenvalues(m: list[list[float]], sweeps: int = 60) -> list[float]:
     return sorted(a[i][i] for i in range(n))
 
 
+def kvn_lines(text: str) -> list[str]:
+    """The lines of a KVN text, ended by LF, CR LF or CR only (str.splitlines would also end
+    them at form feeds, vertical tabs, U+0085, U+2028 and others, and misnumber the lines)."""
+    lines = re.split(r"\r\n|\r|\n", text)
+    return lines[:-1] if lines and lines[-1] == "" else lines
+
+
+def _without_text(message: str) -> str:
+    """A `parse_epoch` message without the quoted text of the file (diagnostics never echo a
+    file's content): "'2026-02-30T00:00:00': 2026-02-30 is not a date" -> "not a date"."""
+    for tail in ("is not a date", "is not a time of day", "does not exist in"):
+        if tail in message:
+            return "day of year does not exist in that year" if tail == "does not exist in" else tail
+    return "not a CCSDS epoch (YYYY-MM-DDThh:mm:ss[.d] or YYYY-DDDThh:mm:ss[.d])"
+
+
 def locate(text: str, keyword: str) -> tuple[int, int] | None:
     """The line and column (1-based) of a keyword's value in an OPM's text (its first occurrence)."""
-    for n, raw in enumerate(text.splitlines(), start=1):
+    for n, raw in enumerate(kvn_lines(text), start=1):
         m = _LINE.fullmatch(raw.strip())
         if m is not None and m["key"].upper() == keyword:
             return n, len(raw) - len(raw.lstrip()) + 1 + m.start("value")

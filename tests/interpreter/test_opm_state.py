@@ -165,8 +165,8 @@ def test_every_problem_of_a_bad_opm_is_a_hint_with_its_line_and_column(tmp_path)
     write(tmp_path, "bad.opm", text)
     (d,) = checked_errors(write(tmp_path, "s.mis", scenario('state opm "bad.opm"')))
     assert (d["line"], d["column"]) == (7, 13) and d["message"] == "bad.opm is not a usable OPM: 4 problems"
-    assert d["hints"] == ["bad.opm:3:1: unknown OPM keyword 'ORIGINATER'",
-                          "bad.opm:10:5: X = '65x' is not a number",
+    assert d["hints"] == ["bad.opm:3:1: not a keyword of an OPM",  # the file's text is never echoed
+                          "bad.opm:10:5: X is not a number",
                           "bad.opm:36:1: missing ORIGINATOR (required in an OPM)",
                           "bad.opm:36:1: missing Z_DOT (required in an OPM)"]
 
@@ -223,6 +223,8 @@ def test_the_json_form_holds_the_resolved_state_and_also_accepts_an_opm(tmp_path
     assert event["time"]["epoch"] == {"iso": EPOCH, "scale": "UTC"} and event["covariance"] is not None
     event.update(state={"representation": "opm", "file": "../injection.opm"}, time=None, covariance=None)
     jsonschema.validate(data, schema)
-    again = check_file(write(tmp_path, "json/s.json", json.dumps(data)))  # relative to the JSON file
+    json_path = write(tmp_path, "json/s.json", json.dumps(data))  # relative to the JSON file
+    assert "outside the scenario's folder" in check_file(json_path).diagnostics[0].message  # `..` needs a grant
+    again = check_file(json_path, allow=[tmp_path])
     assert again.ok, again.diagnostics
     assert again.loaded.scenario.events[0].state.r == R

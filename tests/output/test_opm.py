@@ -132,9 +132,11 @@ def test_every_problem_is_reported_with_its_line_and_column():
     found = problems(text)
     assert [(line, col) for line, col, _ in found] == [(11, 15), (14, 9), (15, 5), (16, 19), (24, 1)]
     messages = " | ".join(m for _, _, m in found)
-    for part in ("TIME_SYSTEM 'LOCAL'", "is not a date", "'6182.03x' is not a number", "unit [m]",
-                 "unknown OPM keyword 'SOLAR_RAD_COEF'"):
+    for part in ("TIME_SYSTEM is not a CCSDS time system", "EPOCH: is not a date", "X is not a number",
+                 "Y has a unit other than the standard's, which is [km]", "not a keyword of an OPM"):
         assert part in messages
+    for text_of_the_file in ("LOCAL", "2026-02-30", "6182.03x", "[m]", "SOLAR_RAD_COEF"):
+        assert text_of_the_file not in messages  # a diagnostic never echoes the file's content
     with pytest.raises(OpmError) as info:
         read_opm(text, "x.opm")
     assert str(info.value).startswith("x.opm: 5 problems:") and "line 14:9:" in str(info.value)
@@ -154,7 +156,7 @@ def test_a_partial_covariance_is_refused_naming_the_missing_terms():
 
 def test_a_covariance_in_another_frame_is_refused():
     ((line, _, message),) = problems(with_line(GOOD, "COV_REF_FRAME = ICRF", "COV_REF_FRAME = RTN"))
-    assert line == 26 and "COV_REF_FRAME RTN differs from REF_FRAME ICRF" in message
+    assert line == 26 and "COV_REF_FRAME differs from REF_FRAME" in message and "RTN" not in message
 
 
 def test_a_covariance_that_is_not_positive_semidefinite_is_refused():
@@ -165,9 +167,9 @@ def test_a_covariance_that_is_not_positive_semidefinite_is_refused():
 @pytest.mark.parametrize("edit, expected", [
     (("CCSDS_OPM_VERS = 3.0\n", "COMMENT first\nCREATION_DATE = 2026-03-01T00:00:00\nCCSDS_OPM_VERS = 3.0\n"),
      "starts with CCSDS_OPM_VERS"),
-    (("CCSDS_OPM_VERS = 3.0", "CCSDS_OPM_VERS = 4.0"), "this reader knows 1.0, 2.0, 3.0"),
+    (("CCSDS_OPM_VERS = 3.0", "CCSDS_OPM_VERS = 4.0"), "a version this reader knows (1.0, 2.0, 3.0)"),
     (("X = 6182.037261 [km]", "X = 6182.037261 [km]\nX = 1 [km]"), "X given twice (first on line 15)"),
-    (("ORIGINATOR = MIS-TEST", "originator = MIS-TEST"), "must be upper case"),
+    (("ORIGINATOR = MIS-TEST", "originator = MIS-TEST"), "keywords are upper case (ORIGINATOR)"),
     (("ORIGINATOR = MIS-TEST", "ORIGINATOR MIS-TEST"), "expected 'KEYWORD = value'"),
     (("SOLAR_RAD_COEFF = 1.3", "ECCENTRICITY = -0.1"), "ECCENTRICITY cannot be negative"),
 ])

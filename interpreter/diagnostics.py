@@ -116,7 +116,8 @@ class Source:
 
     def line_text(self, line: int) -> str:
         if not self._lines:
-            self._lines = self.text.splitlines() or [""]
+            # the parser's lines, which end at '\n' only (splitlines also ends them at \f, \v, U+2028...)
+            self._lines = [line.removesuffix("\r") for line in self.text.split("\n")]
         if 1 <= line <= len(self._lines):
             return self._lines[line - 1]
         return ""

@@ -7,6 +7,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 from mis.interpreter.diagnostics import Diagnostic, Source
+from mis.interpreter.files import FilePolicy
 from mis.interpreter.graph import EventGraph
 from mis.interpreter.load import Loaded, _dedupe, _validate, _Where, load_text
 from mis.interpreter.lower import Lowering
@@ -54,18 +55,20 @@ class Analysis:
         return s.mission.epoch.et
 
 
-def analyse(text: str, path: str = "<input>", parser: IncrementalParser | None = None) -> Analysis:
+def analyse(text: str, path: str = "<input>", parser: IncrementalParser | None = None,
+            policy: FilePolicy | None = None) -> Analysis:
     """The analysis of a text; with `parser` (the file's incremental parser) the unchanged
-    parts of the last version are not parsed again."""
+    parts of the last version are not parsed again; the files it names are read under
+    `policy` (default: the text's folder tree, as `mis check`)."""
     if parser is None:
-        checked = check_text(text, path)
+        checked = check_text(text, path, policy=policy)
         document = checked.loaded.document if checked.loaded.document is not None else parse(text)
         return Analysis(text, path, checked, document)
     document = parser.parse(text)
-    return Analysis(text, path, check_document(text, path, document), document)
+    return Analysis(text, path, check_document(text, path, document, policy), document)
 
 
-def check_document(text: str, path: str, document: Document) -> Checked:
+def check_document(text: str, path: str, document: Document, policy: FilePolicy | None = None) -> Checked:
     """`session.check_text(text, path)` for a text already parsed to `document`: the same
     steps as `load.load_text` and `session.check_text` after their parse (tests/lsp checks
     that the two give the same diagnostics)."""
@@ -78,4 +81,4 @@ def check_document(text: str, path: str, document: Document) -> Checked:
         scenario = _validate(data, _Where(lowering.spans, lowering.failed, lowering.units), diags)
         diags.sort(key=lambda d: (d.span.line, d.span.column) if d.span else (0, 0))
         loaded = Loaded(scenario, _dedupe(diags), document)
-    return finish(Source(text, path), loaded)
+    return finish(Source(text, path), loaded, policy)

@@ -100,9 +100,11 @@ def symbol(o: Outline, lines: LineIndex) -> lsp.DocumentSymbol:
     )
 
 
-def folding(f: Fold) -> lsp.FoldingRange:
+def folding(f: Fold, lines: LineIndex) -> lsp.FoldingRange:
+    """A fold of core lines as LSP lines (which also end at a lone '\\r')."""
     kind = lsp.FoldingRangeKind.Comment if f.kind == "comment" else lsp.FoldingRangeKind.Region
-    return lsp.FoldingRange(start_line=f.start_line - 1, end_line=f.end_line - 1, kind=kind)
+    return lsp.FoldingRange(start_line=lines.position(f.start_line, 1).line,
+                            end_line=lines.position(f.end_line, 1).line, kind=kind)
 
 
 LEGEND = lsp.SemanticTokensLegend(token_types=list(TOKEN_TYPES), token_modifiers=list(TOKEN_MODIFIERS))

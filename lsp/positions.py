@@ -3,13 +3,20 @@
 The core counts 1-based lines and 1-based columns in code points (as lark does); LSP counts
 0-based lines and 0-based columns in the code units of the negotiated position encoding,
 UTF-16 by default (a character beyond the Basic Multilingual Plane, such as 🚀, is two
-UTF-16 units, one code point, four UTF-8 bytes). Lines end at '\\n', as the parser counts them
-(a '\\r' before it is part of no column the core reports).
+UTF-16 units, one code point, four UTF-8 bytes).
+
+The two count lines differently, and both differ from `str.splitlines`: the core's lines end
+at '\\n' only (a '\\r' before it is part of no column the core reports); LSP's end at '\\n',
+'\\r\\n' and a lone '\\r' (LSP 3.17, "Text Documents"), never at a form feed, vertical tab,
+U+001C..U+001E, U+0085, U+2028 or U+2029, which `splitlines` also takes for line breaks. So
+a core position goes through its code-point offset: core (line, column) -> offset (core
+lines) -> LSP position (LSP lines), and back.
 """
 
 from __future__ import annotations
 
 import bisect
+import re
 from dataclasses import dataclass
 
 from mis.interpreter.diagnostics import Span
@@ -33,33 +40,55 @@ class Pos:
     character: int
 
 
+def lsp_line_starts(text: str) -> list[int]:
+    """The offsets where LSP's lines start: after each '\\n', '\\r\\n' and lone '\\r'."""
+    return [0, *(m.end() for m in _LSP_BREAK.finditer(text))]
+
+
+def lsp_lines(text: str) -> list[str]:
+    """The lines of a text as LSP counts them, each with its line break (`str.splitlines(True)`
+    with LSP's three line breaks only); no empty last line."""
+    starts = lsp_line_starts(text)
+    return [text[a:b] for a, b in zip(starts, [*starts[1:], len(text)], strict=True) if a < b]
+
+
+_LSP_BREAK = re.compile(r"\r\n|\r|\n")
+
+
 class LineIndex:
     """Line starts of a text, converting code-point positions to and from LSP positions."""
 
     def __init__(self, text: str, encoding: str = UTF16):
         self.text = text
         self.encoding = encoding
-        starts = [0]
+        core = [0]
         i = text.find("\n")
         while i >= 0:
-            starts.append(i + 1)
+            core.append(i + 1)
             i = text.find("\n", i + 1)
-        self.starts = starts
+        self.core_starts = core  # the core's lines: '\\n' only
+        self.starts = lsp_line_starts(text) if "\r" in text else core  # LSP's lines
 
     def line_text(self, line0: int) -> str:
-        """The text of a 0-based line, without its newline."""
+        """The text of a 0-based LSP line, without its line break."""
         if line0 < 0 or line0 >= len(self.starts):
             return ""
-        end = self.starts[line0 + 1] - 1 if line0 + 1 < len(self.starts) else len(self.text)
-        return self.text[self.starts[line0] : end]
+        end = self.starts[line0 + 1] if line0 + 1 < len(self.starts) else len(self.text)
+        return self.text[self.starts[line0] : end].rstrip("\r\n")
 
     # core -> LSP
     def position(self, line: int, column: int) -> Pos:
-        """The LSP position of a 1-based line and 1-based code-point column."""
-        line0 = min(max(line - 1, 0), len(self.starts) - 1)
+        """The LSP position of a core 1-based line and 1-based code-point column."""
+        line0 = min(max(line - 1, 0), len(self.core_starts) - 1)
+        start = self.core_starts[line0]
+        end = self.core_starts[line0 + 1] - 1 if line0 + 1 < len(self.core_starts) else len(self.text)
+        return self._lsp(start + min(max(column - 1, 0), end - start))
+
+    def _lsp(self, offset: int) -> Pos:
+        """The LSP position of a code-point offset (inside a line break: the line's end)."""
+        line0 = bisect.bisect_right(self.starts, offset) - 1
         text = self.line_text(line0)
-        col0 = min(max(column - 1, 0), len(text))
-        return Pos(line0, _units(text[:col0], self.encoding))
+        return Pos(line0, _units(text[: offset - self.starts[line0]], self.encoding))
 
     def range(self, span: Span | None) -> tuple[Pos, Pos]:
         """The LSP range of a core span (the file's start for a span-less diagnostic)."""
@@ -68,8 +97,7 @@ class LineIndex:
         return self.position(span.line, span.column), self.position(span.end_line, span.end_column)
 
     def position_of_offset(self, offset: int) -> Pos:
-        line, column = self.line_column(offset)
-        return self.position(line, column)
+        return self._lsp(min(max(offset, 0), len(self.text)))
 
     # LSP -> core
     def offset(self, pos: Pos) -> int:
@@ -88,10 +116,10 @@ class LineIndex:
         return start + len(text)
 
     def line_column(self, offset: int) -> tuple[int, int]:
-        """The 1-based line and column of a code-point offset."""
+        """The core 1-based line and column of a code-point offset."""
         offset = min(max(offset, 0), len(self.text))
-        line0 = bisect.bisect_right(self.starts, offset) - 1
-        return line0 + 1, offset - self.starts[line0] + 1
+        line0 = bisect.bisect_right(self.core_starts, offset) - 1
+        return line0 + 1, offset - self.core_starts[line0] + 1
 
     def span(self, start: int, end: int) -> Span:
         """A core span of the offsets [start, end)."""

@@ -30,11 +30,13 @@ from pygls.exceptions import JsonRpcException
 from pygls.lsp.server import LanguageServer
 
 from mis import __version__
+from mis.interpreter.files import FilePolicy
 from mis.interpreter.format import format_text
 from mis.lsp import convert
 from mis.lsp.actions import code_actions
 from mis.lsp.analysis import Analysis, analyse
 from mis.lsp.complete import complete
+from mis.lsp.document import adopt
 from mis.lsp.hover import hover
 from mis.lsp.incremental import IncrementalParser
 from mis.lsp.navigate import RenameError, definition, prepare_rename, references, rename
@@ -91,7 +93,7 @@ class MisLanguageServer(LanguageServer):
             found = await asyncio.shield(st.pending)
             if found.text == text:
                 return found, self.lines(uri, text)
-        future = asyncio.ensure_future(asyncio.to_thread(analyse, text, _path(uri), st.parser))
+        future = asyncio.ensure_future(asyncio.to_thread(analyse, text, _path(uri), st.parser, self.policy(uri)))
         st.pending, st.pending_version = future, version
         found = await asyncio.shield(future)
         if st.pending is future:
@@ -99,6 +101,14 @@ class MisLanguageServer(LanguageServer):
         if st.version is None or version is None or version >= st.version:  # never go back to an older one
             st.analysis, st.version = found, version
         return found, self.lines(uri, text)
+
+    def policy(self, uri: str) -> FilePolicy:
+        """The files a document may name: inside the workspace folders, if the document is in
+        one of them; none otherwise (interpreter/files.py)."""
+        folders = [_file_path(f.uri) for f in self.workspace.folders.values()]
+        if self.workspace.root_uri:
+            folders.append(_file_path(self.workspace.root_uri))
+        return FilePolicy.for_workspace(_file_path(uri), [f for f in folders if f])
 
     def changed(self, uri: str, immediately: bool = False) -> None:
         """Schedule the diagnostics of a document that has just changed."""
@@ -163,6 +173,12 @@ def _path(uri: str) -> str:
     return unquote(parsed.path) if parsed.scheme == "file" else uri
 
 
+def _file_path(uri: str) -> str | None:
+    """The local path of a `file:` URI (None for `untitled:` and other schemes)."""
+    parsed = urlparse(uri)
+    return unquote(parsed.path) if parsed.scheme == "file" and parsed.path else None
+
+
 def _guarded(default: Any = None) -> Callable[[F], F]:
     """Answer `default` (and log the traceback to the client) if a handler fails: one bug must
     not take the server down, and the user's editor keeps working."""
@@ -189,6 +205,7 @@ def make_server() -> MisLanguageServer:
 
     @server.feature(lsp.INITIALIZE)
     def initialize(ls: MisLanguageServer, params: lsp.InitializeParams) -> None:
+        adopt(ls.workspace)  # LSP's line breaks, no reads from the disk (lsp/document.py)
         options = params.initialization_options
         if isinstance(options, dict) and isinstance(options.get("debounce_ms"), (int, float)):
             ls.debounce = max(0.0, float(options["debounce_ms"]) / 1000.0)
@@ -294,7 +311,8 @@ def make_server() -> MisLanguageServer:
     @_guarded([])
     async def on_folding(ls: MisLanguageServer, params: lsp.FoldingRangeParams) -> list[lsp.FoldingRange]:
         doc = ls.workspace.get_text_document(params.text_document.uri)
-        return [convert.folding(f) for f in folds(doc.source)]
+        lines = ls.lines(params.text_document.uri, doc.source)
+        return [convert.folding(f, lines) for f in folds(doc.source)]
 
     @server.feature(lsp.TEXT_DOCUMENT_SEMANTIC_TOKENS_FULL, convert.LEGEND)
     @_guarded(lsp.SemanticTokens(data=[]))

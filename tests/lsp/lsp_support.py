@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import asyncio
 import sys
+import tempfile
 from pathlib import Path
 
 from lsprotocol import types as lsp
@@ -45,11 +46,17 @@ def uri_of(path: Path) -> str:
     return path.resolve().as_uri()
 
 
+WORKSPACE = [ROOT, Path(tempfile.gettempdir())]  # the shipped scenarios, the tests' own files
+
+
 async def start(client: LanguageClient) -> None:
+    """Initialize with the project and the temporary folder as the workspace folders: the
+    server reads the files a document names only inside them (interpreter/files.py)."""
     await client.initialize_session(
         lsp.InitializeParams(
             capabilities=client_capabilities("visual-studio-code"),
             initialization_options={"debounce_ms": 150},
+            workspace_folders=[lsp.WorkspaceFolder(uri=f.resolve().as_uri(), name=f.name) for f in WORKSPACE],
         )
     )
 

@@ -178,10 +178,14 @@ def run(
 def _montecarlo(scenario, out_dir: Path, samples: int, seed: int, workers: int | None, scheduler: str | None,
                 resume: bool, force_workers: bool = False):
     from mis.interpreter.execute import run_montecarlo
+    from mis.interpreter.guards import MAX_SAMPLES
     from mis.interpreter.montecarlo import MonteCarloError, default_workers
 
     if samples <= 0:
         _err(f"error: --samples must be a positive number, not {samples}")
+        raise typer.Exit(EXIT_USAGE)
+    if samples > MAX_SAMPLES:
+        _err(f"error: --samples {samples:,}: at most {MAX_SAMPLES:,} are allowed")
         raise typer.Exit(EXIT_USAGE)
     cores = default_workers()
     if workers is not None and workers > cores and scheduler is None and not force_workers:

@@ -7,6 +7,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from mis.interpreter import guards
 from mis.interpreter.diagnostics import Diagnostic, Source, has_errors
 from mis.interpreter.files import FilePolicy, FileRefused, read_regular
 from mis.interpreter.graph import EventGraph, build
@@ -70,6 +71,7 @@ def finish(source: Source, loaded: Loaded, policy: FilePolicy | None = None) -> 
             diags.extend(found)
         graph = build(scenario, scenario.mission.epoch.et)
         diags.extend(graph.diagnostics)
+        diags.extend(guards.check(scenario, graph))  # the predicted costs (interpreter/guards.py)
     diags.sort(key=lambda d: (d.span.line, d.span.column) if d.span else (0, 0))
     return Checked(source, loaded, graph, diags)
 

@@ -22,13 +22,26 @@ ROOT = Path(__file__).resolve().parents[2]
 SCENARIOS = sorted((ROOT / "scenarios").rglob("*.mis"))
 
 
+def lsp_position(text: str, offset: int) -> lsp.Position:
+    """The LSP (UTF-16) position of a code-point offset, counted character by character: LSP's
+    lines end at '\\n', '\\r\\n' and a lone '\\r', nothing else (not at '\\f', '\\v', U+2028...);
+    an offset between '\\r' and '\\n' is the end of its line."""
+    if 0 < offset < len(text) and text[offset - 1] == "\r" and text[offset] == "\n":
+        offset -= 1
+    line, start = 0, 0
+    for i in range(offset):
+        if text[i] == "\n" or (text[i] == "\r" and text[i + 1 : i + 2] != "\n"):
+            line, start = line + 1, i + 1
+    return lsp.Position(line=line, character=len(text[start:offset].encode("utf-16-le")) // 2)
+
+
 def utf16_position(text: str, line: int, column: int) -> lsp.Position:
-    """The LSP position of a 1-based line and 1-based code-point column (the reference
-    conversion the tests check the server's against)."""
+    """The LSP position of a core 1-based line and 1-based code-point column (the core's lines
+    end at '\\n' only): the reference conversion the tests check the server's against."""
     lines = text.split("\n")
     line0 = min(line - 1, len(lines) - 1)
-    prefix = lines[line0][: column - 1]
-    return lsp.Position(line=line0, character=len(prefix.encode("utf-16-le")) // 2)
+    offset = sum(len(x) + 1 for x in lines[:line0]) + min(column - 1, len(lines[line0]))
+    return lsp_position(text, offset)
 
 
 def position_of(text: str, needle: str, delta: int = 0, nth: int = 0) -> lsp.Position:
@@ -36,10 +49,7 @@ def position_of(text: str, needle: str, delta: int = 0, nth: int = 0) -> lsp.Pos
     i = -1
     for _ in range(nth + 1):
         i = text.index(needle, i + 1)
-    i += delta
-    line = text.count("\n", 0, i) + 1
-    column = i - (text.rfind("\n", 0, i) + 1) + 1
-    return utf16_position(text, line, column)
+    return lsp_position(text, i + delta)
 
 
 def uri_of(path: Path) -> str:
@@ -165,15 +175,16 @@ def broken_variants(text: str) -> dict[str, str]:
 
 def offset_of(text: str, pos: lsp.Position) -> int:
     """The code-point offset of an LSP (UTF-16) position: the reference inverse."""
-    lines = text.split("\n")
-    start = sum(len(line) + 1 for line in lines[: pos.line])
-    line = lines[pos.line] if pos.line < len(lines) else ""
+    line, i = 0, 0
+    while line < pos.line and i < len(text):
+        if text[i] == "\n" or (text[i] == "\r" and text[i + 1 : i + 2] != "\n"):
+            line += 1
+        i += 1
     units = 0
-    for i, ch in enumerate(line):
-        if units >= pos.character:
-            return start + i
-        units += len(ch.encode("utf-16-le")) // 2
-    return start + len(line)
+    while i < len(text) and text[i] not in "\r\n" and units < pos.character:
+        units += len(text[i].encode("utf-16-le")) // 2
+        i += 1
+    return i
 
 
 def apply_edits(text: str, edits: list[lsp.TextEdit]) -> str:

@@ -16,6 +16,7 @@ from lsp_support import (
     doc_id,
     errors_logged,
     expected_diagnostics,
+    lsp_position,
     open_text,
     shown,
 )
@@ -34,8 +35,8 @@ from mis.lsp.navigate import RenameError, definition, references, rename
 from mis.lsp.outline import folds, outline, semantic_tokens
 
 TEXTS = [p.read_text(encoding="utf-8") for p in SCENARIOS]
-# pieces of the language and of the text around it; no line separators other than '\n'
-# (pygls splits lines at '\r', '\f', '\u2028' ... where LSP and the parser do not)
+# pieces of the language and of the text around it, with the characters str.splitlines takes
+# for line breaks and LSP does not (pygls's document once split lines at them: issue 20)
 PIECES = st.sampled_from(
     [
         "{",
@@ -47,6 +48,11 @@ PIECES = st.sampled_from(
         ",",
         ";",
         "\n",
+        "\f",
+        "\v",
+        "\x1c",
+        "\x85",
+        "\u2028",
         " ",
         "+",
         "-",
@@ -152,9 +158,7 @@ async def client(lsp_client: LanguageClient):
 
 
 def _position(text: str, offset: int) -> lsp.Position:
-    line = text.count("\n", 0, offset)
-    start = text.rfind("\n", 0, offset) + 1
-    return lsp.Position(line=line, character=len(text[start:offset].encode("utf-16-le")) // 2)
+    return lsp_position(text, offset)  # the reference conversion (lsp_support)
 
 
 _count = {"n": 0}

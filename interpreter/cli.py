@@ -113,8 +113,8 @@ def run(
     resume: Annotated[bool, typer.Option("--resume", help="montecarlo: run only the samples missing "
                                                           "from OUT/samples.duckdb.")] = False,
     allow_read: AllowRead = None,
-    force_workers: Annotated[bool, typer.Option("--force-workers", help="montecarlo: start more workers "
-                                                                        "than this machine has cores.")] = False,
+    force_workers: Annotated[bool, typer.Option(
+        "--force-workers", help="montecarlo: start more workers than this machine has cores.")] = False,
 ) -> None:
     """Run a scenario; write OUT/run.mcap and OUT/summary.json."""
     from mis.interpreter.session import check_file

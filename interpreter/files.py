@@ -101,7 +101,9 @@ def read_regular(path: Path, name: str, what: str = "file", max_bytes: int = MAX
     if before.st_size > max_bytes:
         raise FileRefused(f"{name} is too large ({before.st_size} bytes): a {what} read by mis holds at "
                           f"most {max_bytes // (1024 * 1024)} MiB", reason="large")
-    flags = os.O_RDONLY | getattr(os, "O_NONBLOCK", 0) | getattr(os, "O_NOFOLLOW", 0) | getattr(os, "O_CLOEXEC", 0)
+    flags = os.O_RDONLY
+    for flag in ("O_NONBLOCK", "O_NOFOLLOW", "O_CLOEXEC"):  # not all on every system
+        flags |= getattr(os, flag, 0)
     try:
         fd = os.open(path, flags)
     except OSError as ex:

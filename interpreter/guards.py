@@ -91,8 +91,8 @@ def _state_records(s: Scenario, graph: EventGraph) -> list[Diagnostic]:
     step = s.output.state_step
     span = s.output.span_of("state_step")
     if step < MIN_STATE_STEP:
-        return [Diagnostic(f"state_step {step:g} s is below the smallest allowed, {MIN_STATE_STEP * 1e3:g} ms",
-                           span, code="limit")]
+        return [Diagnostic(f"state_step {step:g} s is below the smallest allowed, "
+                           f"{MIN_STATE_STEP * 1e3:g} ms", span, code="limit")]
     known = [n.et for n in graph.nodes.values() if n.et is not None]
     if len(known) < 2:
         return []
@@ -119,8 +119,9 @@ def _burns(s: Scenario) -> list[Diagnostic]:
             dv_i = e.pulse.thrust * e.pulse.duration / m0  # STEAP (4.60)
             n = math.floor(dv / dv_i) + 1 if dv_i > 0 else math.inf  # (4.61)
             if n > MAX_PULSES:
-                out.append(Diagnostic(f"the pulse train of '{e.name}' needs {n:.4g} pulses for |dv| {dv * 1e3:g} m/s "
-                                      f"({dv_i * 1e6:.3g} mm/s each): at most {MAX_PULSES:,} are allowed",
+                out.append(Diagnostic(f"the pulse train of '{e.name}' needs {n:.4g} pulses for |dv| "
+                                      f"{dv * 1e3:g} m/s ({dv_i * 1e6:.3g} mm/s each): at most "
+                                      f"{MAX_PULSES:,} are allowed",
                                       e.pulse.span_of("thrust"), code="limit"))
             continue
         engine = next((g for g in sc.engines if g.name == e.engine), None)
@@ -131,14 +132,16 @@ def _burns(s: Scenario) -> list[Diagnostic]:
         where = e.span_of("engine") or e.span_of()
         if burn > s.mission.max_duration:
             out.append(Diagnostic(
-                f"the finite burn of '{e.name}' lasts at least {burn:.4g} s ({burn / 86400:.4g} d) with engine "
-                f"'{engine.name}': longer than the mission's max_duration ({s.mission.max_duration / 86400:g} d)",
+                f"the finite burn of '{e.name}' lasts at least {burn:.4g} s ({burn / 86400:.4g} d) with "
+                f"engine '{engine.name}': longer than the mission's max_duration "
+                f"({s.mission.max_duration / 86400:g} d)",
                 where, code="limit", hints=(f"at most {flow:.4g} kg/s of propellant flow for the "
-                                            f"{m0 * -math.expm1(-dv / c):.4g} kg that |dv| {dv * 1e3:g} m/s needs",)))
+                                            f"{m0 * -math.expm1(-dv / c):.4g} kg that |dv| {dv * 1e3:g} "
+                                            "m/s needs",)))
         elif burn > LONG_BURN:
             out.append(Diagnostic(
-                f"the finite burn of '{e.name}' lasts at least {burn:.4g} s ({burn / 86400:.3g} d) with engine "
-                f"'{engine.name}'", where, severity="warning", code="limit"))
+                f"the finite burn of '{e.name}' lasts at least {burn:.4g} s ({burn / 86400:.3g} d) with "
+                f"engine '{engine.name}'", where, severity="warning", code="limit"))
     return out
 
 

@@ -46,7 +46,8 @@ def resolve(s: Scenario, policy: FilePolicy) -> tuple[Scenario, list[Diagnostic]
     return s.model_copy(update={"events": events}), diags
 
 
-def _resolved(e: InitialEvent, policy: FilePolicy, event_et: float | None, diags: list[Diagnostic]) -> InitialEvent:
+def _resolved(e: InitialEvent, policy: FilePolicy, event_et: float | None,
+              diags: list[Diagnostic]) -> InitialEvent:
     state: OpmState = e.state  # type: ignore[assignment]
     span = state.span_of("file")
     found = _read(state.file, policy, span, diags)
@@ -72,7 +73,8 @@ def _resolved(e: InitialEvent, policy: FilePolicy, event_et: float | None, diags
     return e.model_copy(update=update)
 
 
-def _read(file: str, policy: FilePolicy, span: Span | None, diags: list[Diagnostic]) -> tuple[Opm, str] | None:
+def _read(file: str, policy: FilePolicy, span: Span | None,
+          diags: list[Diagnostic]) -> tuple[Opm, str] | None:
     """The message a scenario names, read under its file policy (interpreter/files.py); a
     problem is a diagnostic naming the file, lines and columns, never the file's content."""
     try:

@@ -93,7 +93,8 @@ class MisLanguageServer(LanguageServer):
             found = await asyncio.shield(st.pending)
             if found.text == text:
                 return found, self.lines(uri, text)
-        future = asyncio.ensure_future(asyncio.to_thread(analyse, text, _path(uri), st.parser, self.policy(uri)))
+        policy = self.policy(uri)
+        future = asyncio.ensure_future(asyncio.to_thread(analyse, text, _path(uri), st.parser, policy))
         st.pending, st.pending_version = future, version
         found = await asyncio.shield(future)
         if st.pending is future:

@@ -41,7 +41,8 @@ def tree(tmp_path):
     proj.mkdir()
     private.mkdir()
     (private / "key.txt").write_text(f"{SECRET}\n{SECRET} = 1\n", encoding="utf-8")
-    (proj / "notes.opm").write_text(f"{SECRET}\nCCSDS_OPM_VERS = {SECRET}\nX = {SECRET} [m]\n", encoding="utf-8")
+    notes = f"{SECRET}\nCCSDS_OPM_VERS = {SECRET}\nX = {SECRET} [m]\n"
+    (proj / "notes.opm").write_text(notes, encoding="utf-8")
     (proj / "link.opm").symlink_to(private / "key.txt")
     os.mkfifo(proj / "pipe.opm")
     with open(proj / "large.opm", "wb") as f:  # sparse: 16 MiB + 1 byte without writing them

@@ -224,7 +224,8 @@ def test_the_json_form_holds_the_resolved_state_and_also_accepts_an_opm(tmp_path
     event.update(state={"representation": "opm", "file": "../injection.opm"}, time=None, covariance=None)
     jsonschema.validate(data, schema)
     json_path = write(tmp_path, "json/s.json", json.dumps(data))  # relative to the JSON file
-    assert "outside the scenario's folder" in check_file(json_path).diagnostics[0].message  # `..` needs a grant
+    refused = check_file(json_path).diagnostics[0].message
+    assert "outside the scenario's folder" in refused  # `..` needs a grant
     again = check_file(json_path, allow=[tmp_path])
     assert again.ok, again.diagnostics
     assert again.loaded.scenario.events[0].state.r == R

@@ -98,14 +98,16 @@ def test_a_pulse_train_of_too_many_pulses_is_refused():
 
 def test_mis_run_refuses_before_starting(tmp_path):
     path = tmp_path / "s.mis"
-    path.write_text(scenario("montecarlo { samples 1000000000000 }\noutput { state_step 1e-6 s }"), encoding="utf-8")
+    text = scenario("montecarlo { samples 1000000000000 }\noutput { state_step 1e-6 s }")
+    path.write_text(text, encoding="utf-8")
     r = subprocess.run([str(MIS), "run", str(path), "--mode", "montecarlo", "--out", str(tmp_path / "out")],
                        capture_output=True, text=True, timeout=120)
     assert r.returncode == 1 and "s.mis:7:14: error: 1,000,000,000,000 Monte Carlo samples" in r.stderr
     assert "s.mis:8:10: error: state_step" in r.stderr and not (tmp_path / "out").exists()
 
 
-@pytest.mark.parametrize("args, started", [(["--workers", "8"], 2), (["--workers", "8", "--force-workers"], 8),
+@pytest.mark.parametrize("args, started", [(["--workers", "8"], 2),
+                                           (["--workers", "8", "--force-workers"], 8),
                                            (["--workers", "1"], 1)])
 def test_workers_are_capped_at_the_cores_unless_forced(tmp_path, monkeypatch, args, started):
     """Through the CLI, with the sample pool replaced by a recorder (the cap is the CLI's)."""

@@ -43,10 +43,15 @@ async def client(lsp_client: LanguageClient):
     await lsp_client.shutdown_session()
 
 
-def edit(uri: str, version: int, start: lsp.Position, end: lsp.Position, text: str) -> lsp.DidChangeTextDocumentParams:
+def edit(uri: str, version: int, start: lsp.Position, length: int,
+         text: str) -> lsp.DidChangeTextDocumentParams:
+    """Replace `length` UTF-16 units from `start` (on one line) by `text`."""
+    end = lsp.Position(line=start.line, character=start.character + length)
     return lsp.DidChangeTextDocumentParams(
         text_document=lsp.VersionedTextDocumentIdentifier(uri=uri, version=version),
-        content_changes=[lsp.TextDocumentContentChangePartial(range=lsp.Range(start=start, end=end), text=text)],
+        content_changes=[
+            lsp.TextDocumentContentChangePartial(range=lsp.Range(start=start, end=end), text=text)
+        ],
     )
 
 
@@ -57,12 +62,12 @@ async def test_edits_and_formatting_keep_a_document_with_a_splitlines_break(clie
     uri = f"file:///tmp/mis-lsp-tests/breaks-{ord(char):x}.mis"
     await asyncio.wait_for(open_text(client, uri, text), 30)
     at = position_of(text, "1200 kg")  # after the character, on a later line
-    client.text_document_did_change(edit(uri, 2, at, lsp.Position(line=at.line, character=at.character + 4), "1300"))
+    client.text_document_did_change(edit(uri, 2, at, 4, "1300"))
     expected = text.replace("1200 kg", "1300 kg", 1)
     assert await asyncio.wait_for(diagnostics(client, uri, 2), 30) == []
     # mangle the layout after the edit, so that formatting has something to do
     at = position_of(expected, "  mass 1300 kg")
-    client.text_document_did_change(edit(uri, 3, at, lsp.Position(line=at.line, character=at.character + 2), ""))
+    client.text_document_did_change(edit(uri, 3, at, 2, ""))
     expected = expected.replace("  mass 1300 kg", "mass 1300 kg", 1)
     await asyncio.wait_for(diagnostics(client, uri, 3), 30)
     edits = await asyncio.wait_for(client.text_document_formatting_async(lsp.DocumentFormattingParams(
@@ -77,15 +82,17 @@ async def test_a_document_outside_the_workspace_reads_no_file(client):
     (d,) = await asyncio.wait_for(open_text(client, uri, OPM_SCENARIO.format(name="passwd")), 30)
     assert d.message.startswith("passwd is outside any folder the language server may read")
     assert "workspace" in d.message and "root:" not in d.message
-    (d,) = await asyncio.wait_for(open_text(client, "untitled:Untitled-1", OPM_SCENARIO.format(name="x.opm")), 30)
+    untitled = OPM_SCENARIO.format(name="x.opm")
+    (d,) = await asyncio.wait_for(open_text(client, "untitled:Untitled-1", untitled), 30)
     assert d.message.startswith("x.opm is outside any folder")
 
 
 async def test_files_a_workspace_document_may_not_read_are_refused_without_blocking(client, tmp_path):
     os.mkfifo(tmp_path / "pipe.opm")
     (tmp_path / "notes.opm").write_text(f"{SECRET}\nX = {SECRET}\n", encoding="utf-8")
-    cases = {"/etc/passwd": "is outside", "/dev/zero": "is outside", "../../../../../../etc/passwd": "is outside",
-             "pipe.opm": "is a FIFO", "notes.opm": "is not a usable OPM"}
+    cases = {"/etc/passwd": "is outside", "/dev/zero": "is outside",
+             "../../../../../../etc/passwd": "is outside", "pipe.opm": "is a FIFO",
+             "notes.opm": "is not a usable OPM"}
     for k, (name, words) in enumerate(cases.items()):
         uri = (tmp_path / f"s{k}.mis").as_uri()
         (d,) = await asyncio.wait_for(open_text(client, uri, OPM_SCENARIO.format(name=name)), 30)

@@ -7,7 +7,10 @@ Diagnostics are published on open and on every change, debounced: an edit after 
 checked at once; while edits keep coming faster than `debounce` seconds apart, only the last
 one is checked, `debounce` after it. The check is `mis check`'s pipeline (on a parse that
 reuses the unchanged items of the last version: lsp/incremental.py), run in a worker thread
-so that completion and hover stay answered meanwhile.
+so that completion and hover stay answered meanwhile. The files a document names are read
+under the file policy (interpreter/files.py) with the workspace folders as the roots: none for a
+document outside them. The documents are pygls's with LSP's line breaks and no reads from the
+disk (lsp/document.py).
 
 Imports nothing numeric (numpy, scipy, cvxpy): the model, the plugin catalogue, the units
 and the time scales the server needs are pure Python.

@@ -45,7 +45,7 @@ def check(s: Scenario, graph: EventGraph) -> list[Diagnostic]:
 def _measurements(s: Scenario, graph: EventGraph) -> list[Diagnostic]:
     counts = [(sched, n) for sched in s.schedules if (n := _window_count(sched, graph)) is not None]
     total = sum(n * len(sched.measurements) for sched, n in counts)
-    if total <= MAX_MEASUREMENTS:
+    if not total > MAX_MEASUREMENTS:  # (NaN from non-finite times: the number checks say so)
         return []
     sched, n = max(counts, key=lambda c: c[1] * len(c[0].measurements))
     w = sched.window
@@ -63,7 +63,12 @@ def _window_count(sched: Schedule, graph: EventGraph) -> float | None:
     start, stop = _static_time(w.start, graph), _static_time(w.stop, graph)
     if start is None or stop is None or w.step is None or stop < start:
         return None  # the graph and navigation report a window they cannot use
-    return math.floor((stop - start) / w.step + 1e-9) + 1
+    return _floor((stop - start) / w.step + 1e-9) + 1
+
+
+def _floor(x: float) -> float:
+    """floor(x), and x itself when it is not finite (math.floor raises on inf and NaN)."""
+    return math.floor(x) if math.isfinite(x) else x
 
 
 def _static_time(t: TimeSpec | None, graph: EventGraph) -> float | None:
@@ -97,7 +102,7 @@ def _state_records(s: Scenario, graph: EventGraph) -> list[Diagnostic]:
     if len(known) < 2:
         return []
     records = (max(known) - min(known)) / step
-    if records <= MAX_STATE_RECORDS:
+    if not records > MAX_STATE_RECORDS:
         return []
     return [Diagnostic(f"state_step {step:g} s over the run's {max(known) - min(known):.6g} s predicts "
                        f"{records:.4g} state records: at most {MAX_STATE_RECORDS:,} are allowed", span,
@@ -117,8 +122,8 @@ def _burns(s: Scenario) -> list[Diagnostic]:
         dv = math.sqrt(sum(x * x for x in e.dv))
         if e.model == "pulse_train" and e.pulse is not None:
             dv_i = e.pulse.thrust * e.pulse.duration / m0  # STEAP (4.60)
-            n = math.floor(dv / dv_i) + 1 if dv_i > 0 else math.inf  # (4.61)
-            if n > MAX_PULSES:
+            n = _floor(dv / dv_i) + 1 if dv_i > 0 else math.inf  # (4.61)
+            if n > MAX_PULSES:  # NaN compares false
                 out.append(Diagnostic(f"the pulse train of '{e.name}' needs {n:.4g} pulses for |dv| "
                                       f"{dv * 1e3:g} m/s ({dv_i * 1e6:.3g} mm/s each): at most "
                                       f"{MAX_PULSES:,} are allowed",

@@ -74,6 +74,8 @@ class FilePolicy:
 
     def read_text(self, name: str, what: str = "file") -> str:
         """The UTF-8 text of the file a scenario names, or FileRefused saying why not."""
+        if "\0" in name:  # no file has one; os.path would raise ValueError
+            raise FileRefused("a file name cannot hold a NUL character", reason="name")
         path = Path(name) if os.path.isabs(name) else self.folder / name
         real = Path(os.path.realpath(path))
         if not any(_inside(real, r) for r in self.roots):

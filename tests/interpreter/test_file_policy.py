@@ -138,3 +138,9 @@ def test_a_text_without_a_file_reads_from_the_current_directory_only(tmp_path, m
         policy.read_text("/etc/hostname")
     (tmp_path / "a.txt").write_text("x", encoding="utf-8")
     assert policy.read_text("a.txt") == "x"
+
+
+def test_a_name_with_a_nul_character_is_refused(tmp_path):
+    (tmp_path / "s.mis").write_text(SCENARIO.format(name="x\\u0000y"), encoding="utf-8")
+    (d,) = check_file(tmp_path / "s.mis").diagnostics
+    assert d.message == "a file name cannot hold a NUL character" and (d.span.line, d.span.column) == (4, 13)

@@ -65,8 +65,8 @@ class FilePolicy:
     def for_workspace(cls, path: str | None, folders: Iterable[str | Path]) -> FilePolicy:
         """The language server's policy for a document at `path` (None: not a file): its folder
         if it lies inside one of the workspace `folders`, which are then the roots; else none."""
-        roots = tuple(_real(f) for f in folders)
-        if path is None or path.startswith("<"):
+        roots = tuple(_real(f) for f in folders if "\0" not in str(f))
+        if path is None or path.startswith("<") or "\0" in path:
             return cls(Path("/nonexistent"), (), LSP_GRANT)
         folder = Path(path).parent
         inside = any(_inside(_real(folder), r) for r in roots)

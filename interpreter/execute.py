@@ -140,6 +140,10 @@ class _MonteCarloBlock:
     def finish(self, result: RunResult) -> None:
         result.mode = "montecarlo"
         result.montecarlo = self.block
+        if self.block.get("diverged"):  # a diverged filter is a result, here of some of the samples
+            result.warnings.append({"message": f"the filter diverged in {self.block['diverged']} of "
+                                               f"{self.block['samples']} samples (samples.duckdb: simulation.diverged)",
+                                    "et": None, "utc": None, "code": "diverged"})
 
 
 def failed_before_start(s: Scenario, mode: str, e: Failure, recorders: list[Recorder]) -> RunResult:

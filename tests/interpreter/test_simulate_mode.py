@@ -160,3 +160,24 @@ def test_mis_run_of_a_diverging_filter_warns_with_the_epoch_and_exits_4(tmp_path
     assert summary["warnings"][0]["utc"] == start
     assert f"warning: the filter diverged at {start}" in done.stderr
     assert "run ok" not in done.stderr
+
+
+def test_a_monte_carlo_counts_and_warns_of_its_diverged_samples(tmp_path):
+    """The diverged samples of a Monte Carlo are finished samples (status ok in samples.duckdb, with
+    simulation.diverged) that the summary counts and warns of (docs/output.md)."""
+    import json
+
+    from tests.interpreter.test_cli import mis
+
+    text = SCENARIO.format(extended="true", world="world actual { unmodeled_accel [1e-7, 0, 0] km/s^2 "
+                           "until T0 + 12 h }", events="", hours=12, stop="T0 + 12 h", r0="1", v0="1",
+                           sr="10", srr="1")
+    path = tmp_path / "div.mis"
+    path.write_text(text)
+    done = mis("run", str(path), "--mode", "montecarlo", "--samples", "2", "--workers", "1",
+               "--out", str(tmp_path / "out"))
+    assert done.returncode == 0, done.stderr
+    summary = json.loads((tmp_path / "out" / "summary.json").read_text())
+    assert summary["montecarlo"]["diverged"] == 2 and summary["montecarlo"]["failures"] == 0
+    assert [w["code"] for w in summary["warnings"]] == ["diverged"]
+    assert "warning: the filter diverged in 2 of 2 samples" in done.stderr

@@ -141,8 +141,9 @@ class _MonteCarloBlock:
         result.mode = "montecarlo"
         result.montecarlo = self.block
         if self.block.get("diverged"):  # a diverged filter is a result, here of some of the samples
-            result.warnings.append({"message": f"the filter diverged in {self.block['diverged']} of "
-                                               f"{self.block['samples']} samples (samples.duckdb: simulation.diverged)",
+            n, total = self.block["diverged"], self.block["samples"]
+            result.warnings.append({"message": f"the filter diverged in {n} of {total} samples "
+                                               "(samples.duckdb: simulation.diverged)",
                                     "et": None, "utc": None, "code": "diverged"})
 
 

@@ -29,6 +29,7 @@ def environment(s: Scenario) -> Environment:
         gm_values={b.name: b.gm for b in s.bodies if b.gm is not None},
         radii={b.name: b.radius for b in s.bodies if b.radius is not None},
         soi_radii={b.name: b.soi_radius for b in s.bodies if b.soi_radius is not None},
+        j2_values={b.name: b.j2 for b in s.bodies if b.j2 is not None},
     )
 
 

@@ -25,6 +25,7 @@ class Environment:
     soi_radii: Mapping[str, float] = field(default_factory=dict)
     # (t0, t1) ET s: the span a run can reach, where `shifted` refits an ephemeris (None: all of it)
     window: tuple[float, float] | None = None
+    j2_values: Mapping[str, float] = field(default_factory=dict)  # body -> J2 override
 
     def body(self, name: str) -> Body:
         return BODIES[name]
@@ -35,6 +36,10 @@ class Environment:
 
     def radius(self, name: str) -> float:
         return self.radii.get(name, BODIES[name].radius)
+
+    def j2(self, name: str) -> float:
+        """The unnormalised J2 in force (the scenario's `body` override, else the body table's)."""
+        return self.j2_values.get(name, BODIES[name].j2)
 
     def soi(self, name: str) -> float:
         return self.soi_radii.get(name, soi_radius(name, self.gm(name)))

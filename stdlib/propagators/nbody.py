@@ -162,7 +162,7 @@ class NBodyPropagator:
         for b in dict.fromkeys(getattr(params, "zonal", ())):
             if b != self.center and b not in self.bodies:
                 problems.append(f"zonal harmonics of {b} need {b} among the bodies or as the centre")
-            elif not BODIES[b].j2:
+            elif not env.j2(b):
                 problems.append(f"{b} has no zonal coefficients (Earth, Moon and Mars have)")
             else:
                 self.zonal.append(b)
@@ -218,7 +218,7 @@ class NBodyPropagator:
         attract = np.array([[self.env.gm(b), self.env.radius(b)] for b in self.bodies],
                            dtype=float).reshape(-1, 2)
         zonal = np.array([[CENTER if b == self.center else table.index(b), self.env.gm(b), BODIES[b].radius,
-                           0.0, 0.0, BODIES[b].j2, BODIES[b].j3, BODIES[b].j4] for b in self.zonal],
+                           0.0, 0.0, self.env.j2(b), BODIES[b].j3, BODIES[b].j4] for b in self.zonal],
                          dtype=float).reshape(-1, ZONAL_ROW)
         sun = CENTER if self.center == "Sun" else (table.index("Sun") if "Sun" in table[:n_rhs] else NONE)
         data = pack_data(np.array(rows, dtype=float).reshape(-1, SEG_ROW), chain_rows, n_rhs, attract,

@@ -54,3 +54,40 @@ def test_patched_conic_switch_sphere_follows_the_environment():
     assert patched.sphere("Moon") == pytest.approx(1.1 * 66000.0)
     assert patched._conics["Moon"].mu == 4900.0
     assert math.isinf(patched.sphere("Earth"))
+
+
+LEO = '''mission "J2 override" {{
+  epoch 2026-03-01T00:00:00 UTC
+  propagator nbody {{ bodies [Earth]; zonal [Earth] }}
+}}
+{body}
+spacecraft sc {{ mass 100 kg }}
+initial start at T0 {{
+  state cartesian ICRF Earth {{ r [6678, 0, 0] km; v [0, {vy}, {vz}] km/s }}
+}}
+terminate at T0 + 1 d
+'''
+
+
+def test_nbody_flies_the_overridden_j2():
+    """`body Earth { j2 ... }` used to be ignored (the body table's J2 flew). Truth: the secular
+    nodal regression dΩ/dt = -3/2 n J2 (R/p)² cos i of a circular 300 km, 28.5 deg orbit; doubling
+    J2 adds one more such day's regression (-7.46 deg; J3, J4 and the short-period terms are the
+    same in both runs)."""
+    from mis.stdlib.bodies import BODIES
+
+    earth = BODIES["Earth"]
+    r, inc = 6678.0, math.radians(28.5)
+    vc = math.sqrt(earth.gm / r)
+    text = LEO.replace("{vy}", repr(vc * math.cos(inc))).replace("{vz}", repr(vc * math.sin(inc)))
+
+    def regression(body: str) -> float:
+        events = run_text(text.replace("{{", "{").replace("}}", "}").replace("{body}", body)).events
+        d = events[-1]["elements"]["raan_deg"] - events[0]["elements"]["raan_deg"]
+        return (d + 180.0) % 360.0 - 180.0
+
+    once, twice = regression(""), regression(f"body Earth {{ j2 {2 * earth.j2!r} }}")
+    analytic = math.degrees(-1.5 * math.sqrt(earth.gm / r**3) * earth.j2 * (earth.radius / r) ** 2
+                            * math.cos(inc) * 86400.0)
+    assert twice - once == pytest.approx(analytic, rel=0.02)
+    assert twice / once == pytest.approx(2.0, rel=0.01)

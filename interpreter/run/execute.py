@@ -29,6 +29,7 @@ def environment(s: Scenario) -> Environment:
         gm_values={b.name: b.gm for b in s.bodies if b.gm is not None},
         radii={b.name: b.radius for b in s.bodies if b.radius is not None},
         soi_radii={b.name: b.soi_radius for b in s.bodies if b.soi_radius is not None},
+        j2_values={b.name: b.j2 for b in s.bodies if b.j2 is not None},
     )
 
 
@@ -140,6 +141,11 @@ class _MonteCarloBlock:
     def finish(self, result: RunResult) -> None:
         result.mode = "montecarlo"
         result.montecarlo = self.block
+        if self.block.get("diverged"):  # a diverged filter is a result, here of some of the samples
+            n, total = self.block["diverged"], self.block["samples"]
+            result.warnings.append({"message": f"the filter diverged in {n} of {total} samples "
+                                               "(samples.duckdb: simulation.diverged)",
+                                    "et": None, "utc": None, "code": "diverged"})
 
 
 def failed_before_start(s: Scenario, mode: str, e: Failure, recorders: list[Recorder]) -> RunResult:

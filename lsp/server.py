@@ -183,169 +183,197 @@ def _guarded(default: Any = None) -> Callable[[F], F]:
     return wrap
 
 
+# The features, each registered by `feature` in _FEATURES (filled once, as this module is imported)
+# and given to each server by make_server: pygls's decorator needs the server object, and the
+# features are module-level functions so that each stands alone.
+_FEATURES: list[tuple[str, Any, Callable[..., Any]]] = []
+
+
+def feature(name: str, options: Any = None) -> Callable[[F], F]:
+    """Register `fn` as the handler of the LSP method `name` (with its server options)."""
+
+    def register(fn: F) -> F:
+        _FEATURES.append((name, options, fn))
+        return fn
+
+    return register
+
+
+@feature(lsp.INITIALIZE)
+def initialize(ls: MisLanguageServer, params: lsp.InitializeParams) -> None:
+    options = params.initialization_options
+    if isinstance(options, dict) and isinstance(options.get("debounce_ms"), (int, float)):
+        ls.debounce = max(0.0, float(options["debounce_ms"]) / 1000.0)
+
+
+@feature(lsp.TEXT_DOCUMENT_DID_OPEN)
+def did_open(ls: MisLanguageServer, params: lsp.DidOpenTextDocumentParams) -> None:
+    ls.changed(params.text_document.uri, immediately=True)
+
+
+@feature(lsp.TEXT_DOCUMENT_DID_CHANGE)
+def did_change(ls: MisLanguageServer, params: lsp.DidChangeTextDocumentParams) -> None:
+    ls.changed(params.text_document.uri)
+
+
+@feature(lsp.TEXT_DOCUMENT_DID_CLOSE)
+def did_close(ls: MisLanguageServer, params: lsp.DidCloseTextDocumentParams) -> None:
+    ls.closed(params.text_document.uri)
+
+
+@feature(
+    lsp.TEXT_DOCUMENT_COMPLETION, lsp.CompletionOptions(trigger_characters=TRIGGER_CHARACTERS)
+)
+@_guarded(None)
+async def completion(ls: MisLanguageServer, params: lsp.CompletionParams) -> lsp.CompletionList | None:
+    uri = params.text_document.uri
+    doc = ls.workspace.get_text_document(uri)
+    text = doc.source
+    lines = ls.lines(uri, text)
+    st = ls.state(uri)
+    if st.analysis is None:  # the first request may come before the first analysis
+        await ls.analysis(uri)
+    index = st.analysis.index if st.analysis is not None else None  # the last one: names change slowly
+    offset = lines.offset(Pos(params.position.line, params.position.character))
+    items = complete(text, offset, index)
+    markdown = ls.markdown()
+    return lsp.CompletionList(
+        is_incomplete=False, items=[convert.completion(c, lines, markdown) for c in items]
+    )
+
+
+@feature(lsp.TEXT_DOCUMENT_HOVER)
+@_guarded(None)
+async def on_hover(ls: MisLanguageServer, params: lsp.HoverParams) -> lsp.Hover | None:
+    found, lines = await ls.analysis(params.text_document.uri)
+    h = hover(found, lines.offset(Pos(params.position.line, params.position.character)))
+    if h is None:
+        return None
+    kind = lsp.MarkupKind.Markdown if ls.hover_markdown() else lsp.MarkupKind.PlainText
+    return lsp.Hover(
+        contents=lsp.MarkupContent(kind=kind, value=h.markdown), range=convert.range_(lines, h.span)
+    )
+
+
+@feature(lsp.TEXT_DOCUMENT_DEFINITION)
+@_guarded([])
+async def on_definition(ls: MisLanguageServer, params: lsp.DefinitionParams) -> list[lsp.Location]:
+    uri = params.text_document.uri
+    found, lines = await ls.analysis(uri)
+    spans = definition(found.index, lines.offset(Pos(params.position.line, params.position.character)))
+    return [lsp.Location(uri=uri, range=convert.range_(lines, s)) for s in spans]
+
+
+@feature(lsp.TEXT_DOCUMENT_REFERENCES)
+@_guarded([])
+async def on_references(ls: MisLanguageServer, params: lsp.ReferenceParams) -> list[lsp.Location]:
+    uri = params.text_document.uri
+    found, lines = await ls.analysis(uri)
+    spans = references(
+        found.index,
+        lines.offset(Pos(params.position.line, params.position.character)),
+        params.context.include_declaration,
+    )
+    return [lsp.Location(uri=uri, range=convert.range_(lines, s)) for s in spans]
+
+
+@feature(lsp.TEXT_DOCUMENT_PREPARE_RENAME)
+@_guarded(None)
+async def on_prepare_rename(ls: MisLanguageServer, params: lsp.PrepareRenameParams):
+    found, lines = await ls.analysis(params.text_document.uri)
+    try:
+        span, name = prepare_rename(
+            found.index, lines.offset(Pos(params.position.line, params.position.character))
+        )
+    except RenameError as e:
+        raise RequestFailed(str(e)) from None
+    return lsp.PrepareRenamePlaceholder(range=convert.range_(lines, span), placeholder=name)
+
+
+@feature(lsp.TEXT_DOCUMENT_RENAME)
+@_guarded(None)
+async def on_rename(ls: MisLanguageServer, params: lsp.RenameParams) -> lsp.WorkspaceEdit | None:
+    uri = params.text_document.uri
+    found, lines = await ls.analysis(uri)
+    try:
+        edits = rename(
+            found.index,
+            lines.offset(Pos(params.position.line, params.position.character)),
+            params.new_name,
+        )
+    except RenameError as e:
+        raise RequestFailed(str(e)) from None
+    return lsp.WorkspaceEdit(changes={uri: [convert.edit(s, t, lines) for s, t in edits]})
+
+
+@feature(lsp.TEXT_DOCUMENT_DOCUMENT_SYMBOL)
+@_guarded([])
+async def on_symbols(ls: MisLanguageServer, params: lsp.DocumentSymbolParams) -> list[lsp.DocumentSymbol]:
+    found, lines = await ls.analysis(params.text_document.uri)
+    return [convert.symbol(o, lines) for o in outline(found.document)]
+
+
+@feature(lsp.TEXT_DOCUMENT_FOLDING_RANGE)
+@_guarded([])
+async def on_folding(ls: MisLanguageServer, params: lsp.FoldingRangeParams) -> list[lsp.FoldingRange]:
+    doc = ls.workspace.get_text_document(params.text_document.uri)
+    return [convert.folding(f) for f in folds(doc.source)]
+
+
+@feature(lsp.TEXT_DOCUMENT_SEMANTIC_TOKENS_FULL, convert.LEGEND)
+@_guarded(lsp.SemanticTokens(data=[]))
+async def on_semantic_tokens(ls: MisLanguageServer, params: lsp.SemanticTokensParams) -> lsp.SemanticTokens:
+    found, lines = await ls.analysis(params.text_document.uri)
+    return convert.semantic_tokens(semantic_tokens(found), lines)
+
+
+@feature(
+    lsp.TEXT_DOCUMENT_CODE_ACTION, lsp.CodeActionOptions(code_action_kinds=[lsp.CodeActionKind.QuickFix])
+)
+@_guarded([])
+async def on_code_action(ls: MisLanguageServer, params: lsp.CodeActionParams) -> list[lsp.CodeAction]:
+    uri = params.text_document.uri
+    found, lines = await ls.analysis(uri)
+    start = lines.offset(Pos(params.range.start.line, params.range.start.character))
+    end = lines.offset(Pos(params.range.end.line, params.range.end.character))
+    out = []
+    for a in code_actions(found, start, end):
+        diags = [convert.diagnostic(a.diagnostic, lines)] if a.diagnostic is not None else None
+        out.append(
+            lsp.CodeAction(
+                title=a.title,
+                kind=lsp.CodeActionKind.QuickFix,
+                diagnostics=diags,
+                is_preferred=a.preferred or None,
+                edit=lsp.WorkspaceEdit(changes={uri: [convert.edit(s, t, lines) for s, t in a.edits]}),
+            )
+        )
+    return out
+
+
+@feature(lsp.TEXT_DOCUMENT_FORMATTING)
+@_guarded([])
+async def on_formatting(ls: MisLanguageServer, params: lsp.DocumentFormattingParams) -> list[lsp.TextEdit]:
+    doc = ls.workspace.get_text_document(params.text_document.uri)
+    text = doc.source
+    new = await asyncio.to_thread(format_text, text)
+    if new == text:
+        return []
+    lines = ls.lines(params.text_document.uri, text)
+    end = lines.position_of_offset(len(text))
+    return [
+        lsp.TextEdit(
+            range=lsp.Range(start=lsp.Position(line=0, character=0), end=convert.position(end)),
+            new_text=new,
+        )
+    ]
+
+
 def make_server() -> MisLanguageServer:
     """A server with every feature registered."""
     server = MisLanguageServer()
-
-    @server.feature(lsp.INITIALIZE)
-    def initialize(ls: MisLanguageServer, params: lsp.InitializeParams) -> None:
-        options = params.initialization_options
-        if isinstance(options, dict) and isinstance(options.get("debounce_ms"), (int, float)):
-            ls.debounce = max(0.0, float(options["debounce_ms"]) / 1000.0)
-
-    @server.feature(lsp.TEXT_DOCUMENT_DID_OPEN)
-    def did_open(ls: MisLanguageServer, params: lsp.DidOpenTextDocumentParams) -> None:
-        ls.changed(params.text_document.uri, immediately=True)
-
-    @server.feature(lsp.TEXT_DOCUMENT_DID_CHANGE)
-    def did_change(ls: MisLanguageServer, params: lsp.DidChangeTextDocumentParams) -> None:
-        ls.changed(params.text_document.uri)
-
-    @server.feature(lsp.TEXT_DOCUMENT_DID_CLOSE)
-    def did_close(ls: MisLanguageServer, params: lsp.DidCloseTextDocumentParams) -> None:
-        ls.closed(params.text_document.uri)
-
-    @server.feature(
-        lsp.TEXT_DOCUMENT_COMPLETION, lsp.CompletionOptions(trigger_characters=TRIGGER_CHARACTERS)
-    )
-    @_guarded(None)
-    async def completion(ls: MisLanguageServer, params: lsp.CompletionParams) -> lsp.CompletionList | None:
-        uri = params.text_document.uri
-        doc = ls.workspace.get_text_document(uri)
-        text = doc.source
-        lines = ls.lines(uri, text)
-        st = ls.state(uri)
-        if st.analysis is None:  # the first request may come before the first analysis
-            await ls.analysis(uri)
-        index = st.analysis.index if st.analysis is not None else None  # the last one: names change slowly
-        offset = lines.offset(Pos(params.position.line, params.position.character))
-        items = complete(text, offset, index)
-        markdown = ls.markdown()
-        return lsp.CompletionList(
-            is_incomplete=False, items=[convert.completion(c, lines, markdown) for c in items]
-        )
-
-    @server.feature(lsp.TEXT_DOCUMENT_HOVER)
-    @_guarded(None)
-    async def on_hover(ls: MisLanguageServer, params: lsp.HoverParams) -> lsp.Hover | None:
-        found, lines = await ls.analysis(params.text_document.uri)
-        h = hover(found, lines.offset(Pos(params.position.line, params.position.character)))
-        if h is None:
-            return None
-        kind = lsp.MarkupKind.Markdown if ls.hover_markdown() else lsp.MarkupKind.PlainText
-        return lsp.Hover(
-            contents=lsp.MarkupContent(kind=kind, value=h.markdown), range=convert.range_(lines, h.span)
-        )
-
-    @server.feature(lsp.TEXT_DOCUMENT_DEFINITION)
-    @_guarded([])
-    async def on_definition(ls: MisLanguageServer, params: lsp.DefinitionParams) -> list[lsp.Location]:
-        uri = params.text_document.uri
-        found, lines = await ls.analysis(uri)
-        spans = definition(found.index, lines.offset(Pos(params.position.line, params.position.character)))
-        return [lsp.Location(uri=uri, range=convert.range_(lines, s)) for s in spans]
-
-    @server.feature(lsp.TEXT_DOCUMENT_REFERENCES)
-    @_guarded([])
-    async def on_references(ls: MisLanguageServer, params: lsp.ReferenceParams) -> list[lsp.Location]:
-        uri = params.text_document.uri
-        found, lines = await ls.analysis(uri)
-        spans = references(
-            found.index,
-            lines.offset(Pos(params.position.line, params.position.character)),
-            params.context.include_declaration,
-        )
-        return [lsp.Location(uri=uri, range=convert.range_(lines, s)) for s in spans]
-
-    @server.feature(lsp.TEXT_DOCUMENT_PREPARE_RENAME)
-    @_guarded(None)
-    async def on_prepare_rename(ls: MisLanguageServer, params: lsp.PrepareRenameParams):
-        found, lines = await ls.analysis(params.text_document.uri)
-        try:
-            span, name = prepare_rename(
-                found.index, lines.offset(Pos(params.position.line, params.position.character))
-            )
-        except RenameError as e:
-            raise RequestFailed(str(e)) from None
-        return lsp.PrepareRenamePlaceholder(range=convert.range_(lines, span), placeholder=name)
-
-    @server.feature(lsp.TEXT_DOCUMENT_RENAME)
-    @_guarded(None)
-    async def on_rename(ls: MisLanguageServer, params: lsp.RenameParams) -> lsp.WorkspaceEdit | None:
-        uri = params.text_document.uri
-        found, lines = await ls.analysis(uri)
-        try:
-            edits = rename(
-                found.index,
-                lines.offset(Pos(params.position.line, params.position.character)),
-                params.new_name,
-            )
-        except RenameError as e:
-            raise RequestFailed(str(e)) from None
-        return lsp.WorkspaceEdit(changes={uri: [convert.edit(s, t, lines) for s, t in edits]})
-
-    @server.feature(lsp.TEXT_DOCUMENT_DOCUMENT_SYMBOL)
-    @_guarded([])
-    async def on_symbols(ls: MisLanguageServer, params: lsp.DocumentSymbolParams) -> list[lsp.DocumentSymbol]:
-        found, lines = await ls.analysis(params.text_document.uri)
-        return [convert.symbol(o, lines) for o in outline(found.document)]
-
-    @server.feature(lsp.TEXT_DOCUMENT_FOLDING_RANGE)
-    @_guarded([])
-    async def on_folding(ls: MisLanguageServer, params: lsp.FoldingRangeParams) -> list[lsp.FoldingRange]:
-        doc = ls.workspace.get_text_document(params.text_document.uri)
-        return [convert.folding(f) for f in folds(doc.source)]
-
-    @server.feature(lsp.TEXT_DOCUMENT_SEMANTIC_TOKENS_FULL, convert.LEGEND)
-    @_guarded(lsp.SemanticTokens(data=[]))
-    async def on_semantic_tokens(
-        ls: MisLanguageServer, params: lsp.SemanticTokensParams
-    ) -> lsp.SemanticTokens:
-        found, lines = await ls.analysis(params.text_document.uri)
-        return convert.semantic_tokens(semantic_tokens(found), lines)
-
-    @server.feature(
-        lsp.TEXT_DOCUMENT_CODE_ACTION, lsp.CodeActionOptions(code_action_kinds=[lsp.CodeActionKind.QuickFix])
-    )
-    @_guarded([])
-    async def on_code_action(ls: MisLanguageServer, params: lsp.CodeActionParams) -> list[lsp.CodeAction]:
-        uri = params.text_document.uri
-        found, lines = await ls.analysis(uri)
-        start = lines.offset(Pos(params.range.start.line, params.range.start.character))
-        end = lines.offset(Pos(params.range.end.line, params.range.end.character))
-        out = []
-        for a in code_actions(found, start, end):
-            diags = [convert.diagnostic(a.diagnostic, lines)] if a.diagnostic is not None else None
-            out.append(
-                lsp.CodeAction(
-                    title=a.title,
-                    kind=lsp.CodeActionKind.QuickFix,
-                    diagnostics=diags,
-                    is_preferred=a.preferred or None,
-                    edit=lsp.WorkspaceEdit(changes={uri: [convert.edit(s, t, lines) for s, t in a.edits]}),
-                )
-            )
-        return out
-
-    @server.feature(lsp.TEXT_DOCUMENT_FORMATTING)
-    @_guarded([])
-    async def on_formatting(
-        ls: MisLanguageServer, params: lsp.DocumentFormattingParams
-    ) -> list[lsp.TextEdit]:
-        doc = ls.workspace.get_text_document(params.text_document.uri)
-        text = doc.source
-        new = await asyncio.to_thread(format_text, text)
-        if new == text:
-            return []
-        lines = ls.lines(params.text_document.uri, text)
-        end = lines.position_of_offset(len(text))
-        return [
-            lsp.TextEdit(
-                range=lsp.Range(start=lsp.Position(line=0, character=0), end=convert.position(end)),
-                new_text=new,
-            )
-        ]
-
+    for name, options, fn in _FEATURES:
+        server.feature(name, options)(fn)
     return server
 
 

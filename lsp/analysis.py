@@ -6,13 +6,11 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-from mis.grammar.diagnostics import Diagnostic, Source
-from mis.interpreter.frontend.graph import EventGraph
-from mis.interpreter.frontend.load import Loaded, _dedupe, _validate, _Where, load_text
-from mis.interpreter.frontend.lower import Lowering
-from mis.interpreter.frontend.model.scenario import Scenario
-from mis.interpreter.frontend.session import Checked, check_text, finish
+from mis.grammar.diagnostics import Diagnostic
 from mis.grammar.syntax import Document, parse
+from mis.interpreter.frontend.graph import EventGraph
+from mis.interpreter.frontend.model.scenario import Scenario
+from mis.interpreter.frontend.session import Checked, check_text
 from mis.lsp.incremental import IncrementalParser
 from mis.lsp.index import Index, build
 
@@ -55,27 +53,11 @@ class Analysis:
 
 
 def analyse(text: str, path: str = "<input>", parser: IncrementalParser | None = None) -> Analysis:
-    """The analysis of a text; with `parser` (the file's incremental parser) the unchanged
-    parts of the last version are not parsed again."""
-    if parser is None:
-        checked = check_text(text, path)
+    """The analysis of a text, through `mis check`'s pipeline (`session.check_text`); with
+    `parser` (the file's incremental parser) the unchanged parts of the last version are not
+    parsed again."""
+    document = parser.parse(text) if parser is not None else None
+    checked = check_text(text, path, document=document)
+    if document is None:
         document = checked.loaded.document if checked.loaded.document is not None else parse(text)
-        return Analysis(text, path, checked, document)
-    document = parser.parse(text)
-    return Analysis(text, path, check_document(text, path, document), document)
-
-
-def check_document(text: str, path: str, document: Document) -> Checked:
-    """`session.check_text(text, path)` for a text already parsed to `document`: the same
-    steps as `load.load_text` and `session.check_text` after their parse (tests/lsp checks
-    that the two give the same diagnostics)."""
-    if not text.strip():
-        loaded = load_text(text)
-    else:
-        lowering = Lowering()
-        data = lowering.document(document)
-        diags = document.diagnostics + lowering.diagnostics
-        scenario = _validate(data, _Where(lowering.spans, lowering.failed, lowering.units), diags)
-        diags.sort(key=lambda d: (d.span.line, d.span.column) if d.span else (0, 0))
-        loaded = Loaded(scenario, _dedupe(diags), document)
-    return finish(Source(text, path), loaded)
+    return Analysis(text, path, checked, document)

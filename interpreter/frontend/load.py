@@ -33,11 +33,13 @@ class Loaded:
         return self.scenario is not None and not has_errors(self.diagnostics)
 
 
-def load_text(text: str) -> Loaded:
+def load_text(text: str, document: Document | None = None) -> Loaded:
+    """`document`, when given, is `text` already parsed (the language server's incremental
+    parse, lsp/incremental.py), so that it is not parsed again."""
     if not text.strip():
         return Loaded(None, [Diagnostic("the file is empty; a scenario starts with mission \"TITLE\" { epoch ... }",
                                         Span(1, 1, 1, 1), code="empty")])
-    doc = parse(text)
+    doc = document if document is not None else parse(text)
     lowering = Lowering()
     data = lowering.document(doc)
     diags = doc.diagnostics + lowering.diagnostics

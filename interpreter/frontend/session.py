@@ -7,6 +7,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from mis.grammar.diagnostics import Diagnostic, Source, has_errors
+from mis.grammar.syntax import Document
 from mis.interpreter.frontend.graph import EventGraph, build
 from mis.interpreter.frontend.load import Loaded, load_json, load_text
 from mis.interpreter.frontend.opm_state import folder_of, resolve
@@ -45,11 +46,14 @@ def read_source(path: Path) -> tuple[Source | None, list[Diagnostic]]:
     return Source(text, str(path)), []
 
 
-def check_text(text: str, path: str = "<input>", json_form: bool = False) -> Checked:
+def check_text(
+    text: str, path: str = "<input>", json_form: bool = False, *, document: Document | None = None
+) -> Checked:
     """The diagnostics of a scenario's text; `path` is its file, whose folder the files the
-    scenario names (`state opm "x.opm"`) are relative to (for `<input>`: the current directory)."""
+    scenario names (`state opm "x.opm"`) are relative to (for `<input>`: the current directory).
+    `document` is the .mis text already parsed, if it is (`load_text`)."""
     source = Source(text, path)
-    return finish(source, load_json(text) if json_form else load_text(text))
+    return finish(source, load_json(text) if json_form else load_text(text, document))
 
 
 def finish(source: Source, loaded: Loaded) -> Checked:

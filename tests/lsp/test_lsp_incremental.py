@@ -1,7 +1,7 @@
-"""The server's incremental parse (lsp/incremental.py) and its check of a parsed document
-(lsp/analysis.check_document) against the core: after any sequence of edits, the Document
-is exactly `syntax.parse` of the text (items, spans, comments, diagnostics), and the
-diagnostics are exactly `session.check_text`'s."""
+"""The server's incremental parse (lsp/incremental.py) and the check of the document it
+parsed (`session.check_text(..., document=)`, as lsp/analysis.analyse calls it) against the
+core: after any sequence of edits, the Document is exactly `syntax.parse` of the text (items,
+spans, comments, diagnostics), and the diagnostics are exactly `session.check_text`'s."""
 
 from __future__ import annotations
 
@@ -11,7 +11,6 @@ from lsp_support import NON_ASCII, SCENARIOS
 
 from mis.interpreter.frontend.session import check_text
 from mis.grammar.syntax import parse
-from mis.lsp.analysis import check_document
 from mis.lsp.incremental import IncrementalParser, boundaries
 
 TEXTS = [p.read_text(encoding="utf-8") for p in SCENARIOS] + [NON_ASCII]
@@ -54,7 +53,7 @@ def same_as_the_core(parser: IncrementalParser, text: str) -> None:
     assert doc.items == core.items
     assert doc.comments == core.comments
     assert doc.diagnostics == core.diagnostics
-    assert check_document(text, "f.mis", doc).diagnostics == check_text(text, "f.mis").diagnostics
+    assert check_text(text, "f.mis", document=doc).diagnostics == check_text(text, "f.mis").diagnostics
 
 
 def test_chunks_start_at_items_outside_brackets():

@@ -74,14 +74,6 @@ class Diagnostic:
         return out
 
 
-class MisError(Exception):
-    """Raised where work cannot go on; carries the diagnostics that say why."""
-
-    def __init__(self, diagnostics: Sequence[Diagnostic]):
-        self.diagnostics = list(diagnostics)
-        super().__init__("; ".join(d.message for d in self.diagnostics))
-
-
 def did_you_mean(word: str, choices: Iterable[str]) -> str | None:
     """The closest known name to `word`, if one is close enough to be the intended one."""
     pool = sorted(set(choices))

@@ -178,10 +178,6 @@ def key_info(cls: type[MisModel], key: str) -> KeyInfo | None:
     return None
 
 
-def positional_field(cls: type[MisModel], index: int) -> str | None:
-    return cls.positional[index] if 0 <= index < len(cls.positional) else None
-
-
 def ref_of(cls: type[MisModel], field: str) -> str | None:
     """The reference kind of a field holding names (`station`, `event`, `body`, ...)."""
     info = cls.model_fields[field]

@@ -20,6 +20,7 @@ import numpy as np
 from jplephem.spk import SPK
 from scipy.integrate import solve_ivp
 
+from mis.interpreter.output.recorder import QuietRecorder
 from mis.interpreter.run.execute import run
 from mis.interpreter.frontend.session import check_text
 from mis.stdlib.frames import earth_fixed_and_rate, geodetic_to_ecef
@@ -59,16 +60,13 @@ def scenario() -> str:
     return SCENARIO.format(stations=st, measurements=ms)
 
 
-class _Capture:
+class _Capture(QuietRecorder):
     def __init__(self):
         self.last = None
         self.count = 0
 
-    def state(self, *a): pass
-    def event(self, *a): pass
     def measurement(self, *a): self.count += 1
     def covariance(self, v, rec): self.last = rec
-    def finish(self, r): pass
 
 
 def ours() -> tuple[float, np.ndarray, int]:

@@ -34,6 +34,7 @@ import numpy as np
 
 from mis.interpreter.output import foxglove_schemas as fs
 from mis.interpreter.output import paths
+from mis.interpreter.output.recorder import QuietRecorder
 from mis.stdlib.bodies import BODIES
 from mis.stdlib.timescales import et_to_unix_ns
 
@@ -140,7 +141,7 @@ class _Track:
         return np.array(self.et), np.array(self.r), np.array(self.v)
 
 
-class FoxgloveRecorder:
+class FoxgloveRecorder(QuietRecorder):
     """Keeps the states during the run and writes /tf, /poses and /scene when it ends, once it
     knows which bodies matter (the ellipsoids are written as they come)."""
 
@@ -202,12 +203,6 @@ class FoxgloveRecorder:
                            metadata={"semi_axes_3sigma_km": ", ".join(f"{s:.6g}" for s in semi)})
         self._write(f"/scene/covariance/{vehicle}", fs.SCENE_UPDATE, et,
                     {"deletions": [], "entities": [ellipsoid]})
-
-    def measurement(self, site: str, record: dict[str, Any]) -> None:
-        pass
-
-    def residual(self, site: str, record: dict[str, Any]) -> None:
-        pass
 
     def finish(self, result: Any) -> None:
         if not self._tracks:

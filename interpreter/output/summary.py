@@ -7,6 +7,8 @@ import math
 from pathlib import Path
 from typing import Any
 
+from mis.interpreter.output.recorder import QuietRecorder
+
 
 def _clean(value: Any) -> Any:
     """JSON-safe: NaN and infinities become null (the contract never carries NaN)."""
@@ -19,24 +21,12 @@ def _clean(value: Any) -> Any:
     return value
 
 
-class SummaryRecorder:
+class SummaryRecorder(QuietRecorder):
     def __init__(self, path: Path):
         self.path = path
 
-    def state(self, vehicle: str, et: float, x: Any) -> None:
-        pass
-
-    def event(self, record: dict[str, Any]) -> None:
-        pass
-
-    def covariance(self, vehicle: str, record: dict[str, Any]) -> None:
-        pass
-
     def measurement(self, site: str, record: dict[str, Any]) -> None:
         self.measurements = getattr(self, "measurements", 0) + 1
-
-    def residual(self, site: str, record: dict[str, Any]) -> None:
-        pass
 
     def finish(self, result: Any) -> None:
         summary = {

@@ -14,6 +14,7 @@ from mis.interpreter.run.handlers.zero_iterate import solve_initial_states
 from mis.interpreter.frontend.model.scenario import Scenario
 from mis.interpreter.navigation.covariance import CovarianceLayer
 from mis.interpreter.output.mcap_recorder import McapRecorder
+from mis.interpreter.output.recorder import QuietRecorder
 from mis.interpreter.output.summary import SummaryRecorder
 from mis.interpreter.run.runner import Recorder, Runner, RunResult
 from mis.interpreter.navigation.simulation import SampleLayer, actual_environment, actual_world
@@ -125,17 +126,11 @@ def run_montecarlo(s: Scenario, out: Path, *, samples: int, seed: int, workers: 
     return result
 
 
-class _MonteCarloBlock:
+class _MonteCarloBlock(QuietRecorder):
     """Attaches the statistics to the nominal run's result before the summary is written."""
 
     def __init__(self, block: dict):
         self.block = block
-
-    def state(self, *a): pass
-    def event(self, *a): pass
-    def covariance(self, *a): pass
-    def measurement(self, *a): pass
-    def residual(self, *a): pass
 
     def finish(self, result: RunResult) -> None:
         result.mode = "montecarlo"

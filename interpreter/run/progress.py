@@ -9,10 +9,11 @@ from rich.console import Console
 from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
 
 from mis.interpreter.frontend.model.scenario import Scenario
+from mis.interpreter.output.recorder import QuietRecorder
 from mis.stdlib.timescales import et_to_iso
 
 
-class ProgressRecorder:
+class ProgressRecorder(QuietRecorder):
     def __init__(self, scenario: Scenario):
         self.console = Console(stderr=True)
         self.enabled = sys.stderr.isatty()
@@ -36,15 +37,3 @@ class ProgressRecorder:
     def event(self, record: dict[str, Any]) -> None:
         if self.enabled:
             self.progress.update(self.task, description=f"{record['kind']} {record['name']}")
-
-    def covariance(self, vehicle: str, record: dict[str, Any]) -> None:
-        pass
-
-    def measurement(self, site: str, record: dict[str, Any]) -> None:
-        pass
-
-    def residual(self, site: str, record: dict[str, Any]) -> None:
-        pass
-
-    def finish(self, result: Any) -> None:
-        pass

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from scenario_runs import Capture
 
 from mis.interpreter.run.execute import run
 from mis.interpreter.frontend.session import check_text
@@ -25,27 +26,6 @@ initial injection at T0 {{
 '''
 
 
-class Capture:
-    def __init__(self):
-        self.covariances: list[dict] = []
-        self.measurements: list[dict] = []
-
-    def state(self, *a):
-        pass
-
-    def event(self, *a):
-        pass
-
-    def covariance(self, vehicle, record):
-        self.covariances.append(record)
-
-    def measurement(self, site, record):
-        self.measurements.append(record)
-
-    def finish(self, result):
-        self.result = result
-
-
 def run_text(text: str) -> Capture:
     checked = check_text(text)
     assert [d.message for d in checked.diagnostics if d.severity == "error"] == []
@@ -59,7 +39,7 @@ def test_linear_covariance_of_a_coast_matches_monte_carlo():
     """P(t) = Φ P0 Φᵀ against the sample covariance of 4000 propagated perturbed initial states."""
     text = HEADER.format(propagator="conic { center Earth }") + "terminate at T0 + 6 h\n"
     cap = run_text(text)
-    p = np.array(cap.covariances[-1]["P"])
+    p = np.array(cap.records[-1]["P"])
     from mis.stdlib.kepler import kepler_step
 
     s = check_text(text).loaded.scenario
@@ -99,7 +79,7 @@ def tracked():
 
 def test_tracking_shrinks_knowledge_but_not_control(tracked):
     none, plain, _, _ = tracked
-    k0, k1 = none.covariances[-1], plain.covariances[-1]
+    k0, k1 = none.records[-1], plain.records[-1]
     assert k1["sigma_rss_r_km"] < 0.05 * k0["sigma_rss_r_km"]
     # the control covariance is never measurement-updated (STEAP 7.3)
     assert np.allclose(np.array(k1["P_control"]), np.array(k0["P_control"]), rtol=1e-9)
@@ -111,15 +91,15 @@ def test_tracking_shrinks_knowledge_but_not_control(tracked):
 
 def test_a_considered_bias_inflates_knowledge_and_keeps_its_prior(tracked):
     _, plain, consider, solve = tracked
-    assert consider.covariances[-1]["sigma_rss_r_km"] > plain.covariances[-1]["sigma_rss_r_km"]
+    assert consider.records[-1]["sigma_rss_r_km"] > plain.records[-1]["sigma_rss_r_km"]
     name = "bias.dsn.range.goldstone.0"
-    assert consider.covariances[-1]["parameters"][name] == pytest.approx(0.05, rel=1e-9)  # consider: unchanged
-    assert solve.covariances[-1]["parameters"][name] < 0.5 * 0.05  # solve-for: estimated
+    assert consider.records[-1]["parameters"][name] == pytest.approx(0.05, rel=1e-9)  # consider: unchanged
+    assert solve.records[-1]["parameters"][name] < 0.5 * 0.05  # solve-for: estimated
 
 
 def test_covariances_stay_symmetric_positive_definite(tracked):
     for cap in tracked:
-        for rec in cap.covariances[:: max(1, len(cap.covariances) // 50)]:
+        for rec in cap.records[:: max(1, len(cap.records) // 50)]:
             p = np.array(rec["P"])
             assert np.allclose(p, p.T, atol=1e-12 * np.max(np.abs(p)))
             assert np.min(np.linalg.eigvalsh(p)) > 0
@@ -147,7 +127,7 @@ def test_eigen_event_gives_principal_axes_of_the_knowledge():
     result = run(checked.loaded.scenario, "covariance", None, [cap])
     e1 = next(e for e in result.events if e["name"] == "e1")
     pos = e1["knowledge"]["position_km"]
-    p = np.array(next(c for c in cap.covariances if abs(c["et"] - e1["et"]) < 1e-6)["P"])[:3, :3]
+    p = np.array(next(c for c in cap.records if abs(c["et"] - e1["et"]) < 1e-6)["P"])[:3, :3]
     lam = np.linalg.eigvalsh(p)[::-1]
     assert pos["sigma"] == pytest.approx(np.sqrt(lam).tolist(), rel=1e-9)
     assert pos["semi_axes"] == pytest.approx((3 * np.sqrt(lam)).tolist(), rel=1e-9)
@@ -175,7 +155,7 @@ predict p at apoapsis(Earth) - 1 d
 terminate after p + 1 h
 '''
     cap = run_text(text)
-    ets = [c["et"] for c in cap.covariances]
+    ets = [c["et"] for c in cap.records]
     assert all(b >= a for a, b in zip(ets, ets[1:], strict=False))
     p = next(e for e in cap.result.events if e["name"] == "p")
     before = [m for m in cap.measurements if m["et"] < p["et"]]

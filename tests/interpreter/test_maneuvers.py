@@ -6,8 +6,8 @@ from __future__ import annotations
 import math
 from pathlib import Path
 
-import numpy as np
 import pytest
+from scenario_runs import Capture
 
 from mis.interpreter.run.execute import run
 from mis.interpreter.frontend.session import check_file, check_text
@@ -15,23 +15,10 @@ from mis.interpreter.frontend.session import check_file, check_text
 ROOT = Path(__file__).resolve().parents[2]
 
 
-class States:
-    def __init__(self):
-        self.by_vehicle: dict[str, list[tuple[float, np.ndarray]]] = {}
-
-    def state(self, vehicle, et, x):
-        self.by_vehicle.setdefault(vehicle, []).append((et, np.array(x)))
-
-    def event(self, *a): pass
-    def covariance(self, *a): pass
-    def measurement(self, *a): pass
-    def finish(self, r): pass
-
-
 def run_file(path: Path):
     checked = check_file(path)
     assert [d.message for d in checked.diagnostics if d.severity == "error"] == []
-    rec = States()
+    rec = Capture()
     result = run(checked.loaded.scenario, "nominal", None, [rec])
     return result, rec
 
@@ -39,7 +26,7 @@ def run_file(path: Path):
 def run_text(text: str):
     checked = check_text(text)
     assert [d.message for d in checked.diagnostics if d.severity == "error"] == []
-    rec = States()
+    rec = Capture()
     return run(checked.loaded.scenario, "nominal", None, [rec]), rec
 
 
@@ -145,7 +132,7 @@ def test_mars_main_probe_reaches_its_entry_sphere_on_its_own_stream(mars):
     lander = next(e for e in result.events if e["name"] == "lander_release")["probe_stop"]
     assert lander["stop"] == "impact" and lander["entry"]["r_km"] == pytest.approx(3522.0, abs=1e-3)
     assert lander["entry"]["flight_path_deg"] < 0  # entering
-    track = rec.by_vehicle["lander"]
+    track = rec.states["lander"]
     assert track[0][0] == pytest.approx(next(e for e in result.events if e["name"] == "lander_release")["et"])
     assert track[-1][0] == pytest.approx(lander["et"])
 
@@ -157,7 +144,7 @@ def test_mars_miniprobes_reach_their_sites_and_the_bus_flies_by(mars):
         site, entry = probe["site_deg"], probe["stop"]["entry"]
         assert entry["r_km"] == pytest.approx(3522.0, abs=1e-3)
         assert abs(entry["dec_deg"] - site[0]) < 2.0 and abs(entry["ra_deg"] - site[1]) < 2.0
-        assert probe["probe"] in rec.by_vehicle
+        assert probe["probe"] in rec.states
     assert minis["mass_kg"] == pytest.approx(1500 - 300 - 60 - next(
         e for e in result.events if e["name"] == "tcm1")["fuel_kg"])
     end = result.events[-1]

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from scenario_runs import Capture
 
 from mis.interpreter.run.execute import run
 from mis.interpreter.frontend.session import check_text
@@ -34,18 +35,6 @@ terminate at {stop}
 '''
 
 
-class Residuals:
-    def __init__(self):
-        self.records = []
-
-    def state(self, *a): pass
-    def event(self, *a): pass
-    def covariance(self, *a): pass
-    def measurement(self, *a): pass
-    def residual(self, site, rec): self.records.append(rec)
-    def finish(self, r): pass
-
-
 def simulate(seed: int, *, extended="true", world="", events="", hours=30, stop=None, scale=1.0):
     """One sample; `scale` multiplies the initial covariance's and the measurements' sigmas."""
     text = SCENARIO.format(extended=extended, world=world, events=events, hours=hours,
@@ -53,7 +42,7 @@ def simulate(seed: int, *, extended="true", world="", events="", hours=30, stop=
                            sr=f"{10 * scale:g}", srr=f"{scale:g}")
     checked = check_text(text)
     assert [d.message for d in checked.diagnostics if d.severity == "error"] == []
-    rec = Residuals()
+    rec = Capture()
     result = run(checked.loaded.scenario, "simulate", None, [rec], seed=seed)
     assert result.status == "ok", result.failure
     return result, rec
@@ -80,14 +69,14 @@ def test_an_unmodelled_acceleration_makes_the_filter_diverge_and_says_when():
     assert div["diverged"] and div["start_utc"] > "2026-02-28T17" and div["max_abs_ratio"] > 3
     assert result.simulation["nis"]["mean_consistent"] is False
     hist = result.simulation["residual_ratio_histogram"]
-    assert sum(row["count"] for row in hist["rows"]) == len(rec.records)
+    assert sum(row["count"] for row in hist["rows"]) == len(rec.residuals)
 
 
 def test_the_same_seed_gives_the_same_sample_and_another_seed_another():
     a, ra = simulate(5, hours=6)
     b, rb = simulate(5, hours=6)
     c, _ = simulate(6, hours=6)
-    assert [r["residual"] for r in ra.records] == [r["residual"] for r in rb.records]
+    assert [r["residual"] for r in ra.residuals] == [r["residual"] for r in rb.residuals]
     assert a.events[0]["actual"] == b.events[0]["actual"] != c.events[0]["actual"]
 
 

@@ -1,6 +1,7 @@
 """Statistics of a Monte Carlo run (the `montecarlo` block of summary.json) and consistency diagnostics of
-one simulated run (NIS, NEES, STEAP's residual-ratio histogram, divergence). numpy only: the χ² and normal
-quantiles are computed here (regularised incomplete gamma, erfc), so no scipy is needed.
+one simulated run (NIS, NEES, STEAP's residual-ratio histogram, divergence). The χ² and normal quantiles
+are scipy.stats', imported inside the functions that need them, so that importing this module (as
+`mis check` may) does not import scipy.
 
 What a sample result holds (the executor's contract, interpreter/montecarlo/executor.py)
 ------------------------------------------------------------------------------
@@ -44,99 +45,32 @@ RATIO_LABELS = ("K < -5/2", "-5/2 <= K < -3/2", "-3/2 <= K < -1/2", "-1/2 <= K <
 
 
 def normal_cdf(x: float) -> float:
+    """Φ(x) = erfc(-x/√2) / 2, exact in terms of the C library's erfc."""
     return 0.5 * math.erfc(-x / math.sqrt(2.0))
 
 
-def normal_ppf(p: float) -> float:
-    """The standard normal quantile, by bisection on normal_cdf (exact to double precision)."""
+def _probability(p: float) -> None:
+    # scipy answers nan outside (0, 1); a quantile asked there is a caller's mistake
     if not 0.0 < p < 1.0:
         raise ValueError(f"a probability strictly between 0 and 1 is needed, not {p}")
-    lo, hi = -40.0, 40.0
-    for _ in range(200):
-        mid = 0.5 * (lo + hi)
-        if normal_cdf(mid) < p:
-            lo = mid
-        else:
-            hi = mid
-        if hi - lo <= 1e-15 * max(1.0, abs(mid)):
-            break
-    return 0.5 * (lo + hi)
 
 
-def _log_gamma_prefactor(a: float, x: float) -> float:
-    return a * math.log(x) - x - math.lgamma(a)
+def normal_ppf(p: float) -> float:
+    """The standard normal quantile."""
+    from scipy import stats
 
-
-def _gamma_p_series(a: float, x: float) -> float:
-    # P(a, x) = e^-x x^a / Γ(a) · Σ_n x^n / (a (a+1) … (a+n)), for x < a + 1
-    term = total = 1.0 / a
-    n = a
-    while True:
-        n += 1.0
-        term *= x / n
-        total += term
-        if term < total * 1e-17:
-            return total * math.exp(_log_gamma_prefactor(a, x))
-
-
-def _gamma_q_fraction(a: float, x: float) -> float:
-    # Q(a, x) = e^-x x^a / Γ(a) · 1/(x+1-a- 1(1-a)/(x+3-a- 2(2-a)/(x+5-a- …))), Legendre's continued
-    # fraction for x >= a + 1, evaluated by the modified Lentz method
-    tiny = 1e-300
-    b = x + 1.0 - a
-    c, d = 1.0 / tiny, 1.0 / b
-    h = d
-    for i in range(1, 100000):
-        an = -i * (i - a)
-        b += 2.0
-        d = an * d + b
-        d = tiny if abs(d) < tiny else d
-        c = b + an / c
-        c = tiny if abs(c) < tiny else c
-        d = 1.0 / d
-        delta = d * c
-        h *= delta
-        if abs(delta - 1.0) < 1e-16:
-            break
-    return h * math.exp(_log_gamma_prefactor(a, x))
-
-
-def chi2_cdf(x: float, dof: float) -> float:
-    """P(χ²_dof ≤ x) = P(dof/2, x/2), the regularised lower incomplete gamma function."""
-    if x <= 0.0:
-        return 0.0
-    a, y = 0.5 * dof, 0.5 * x
-    return _gamma_p_series(a, y) if y < a + 1.0 else 1.0 - _gamma_q_fraction(a, y)
+    _probability(p)
+    return float(stats.norm.ppf(p))
 
 
 def chi2_ppf(p: float, dof: float) -> float:
-    """The χ² quantile: Newton's method on chi2_cdf from the Wilson–Hilferty approximation, kept inside a
-    bisection bracket."""
-    if not 0.0 < p < 1.0:
-        raise ValueError(f"a probability strictly between 0 and 1 is needed, not {p}")
+    """The χ² quantile."""
+    from scipy import stats
+
+    _probability(p)
     if dof <= 0:
         raise ValueError(f"χ² needs a positive number of degrees of freedom, not {dof}")
-    lo, hi = 0.0, max(float(dof), 1.0)
-    while chi2_cdf(hi, dof) < p:
-        lo, hi = hi, 2.0 * hi
-    k = 2.0 / (9.0 * dof)
-    x = dof * max(1.0 - k + normal_ppf(p) * math.sqrt(k), 1e-3) ** 3
-    x = x if lo < x < hi else 0.5 * (lo + hi)
-    a = 0.5 * dof
-    for _ in range(200):
-        f = chi2_cdf(x, dof) - p
-        if f < 0.0:
-            lo = x
-        else:
-            hi = x
-        pdf = 0.5 * math.exp(_log_gamma_prefactor(a, 0.5 * x)) / (0.5 * x)
-        step = x - f / pdf if pdf > 0.0 else 0.5 * (lo + hi)
-        if not lo < step < hi:
-            step = 0.5 * (lo + hi)
-        if abs(step - x) <= 1e-14 * x or hi - lo <= 1e-14 * hi:
-            return step
-        x = step
-    return x
+    return float(stats.chi2.ppf(p, dof))
 
 
 def wilson_interval(successes: int, trials: int, confidence: float = 0.95) -> tuple[float, float]:

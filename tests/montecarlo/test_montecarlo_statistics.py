@@ -135,7 +135,6 @@ def test_chi2_and_normal_quantiles_match_scipy():
     for dof in (1, 2, 3, 6, 10, 99, 1000, 20000):
         for p in (1e-4, 0.025, 0.5, 0.975, 0.9999):
             assert st.chi2_ppf(p, dof) == pytest.approx(stats.chi2.ppf(p, dof), rel=1e-10)
-            assert st.chi2_cdf(stats.chi2.ppf(p, dof), dof) == pytest.approx(p, rel=1e-9)
     for p in (1e-7, 0.025, 0.3, 0.5, 0.975):
         assert st.normal_ppf(p) == pytest.approx(stats.norm.ppf(p), rel=1e-11)
 

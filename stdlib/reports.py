@@ -1,4 +1,4 @@
-"""Covariance reports: principal axes and hyperellipsoids (STEAP JACOBI, HYELS; eigenvector events, §5.6)
+"""Covariance reports: principal axes and hyperellipsoids (STEAP HYELS; eigenvector events, §5.6)
 and the B-plane covariance of a prediction event (PRED, BEPS: sigma B.T, B.R, LTOF, C3, SMAA, SMIA, theta).
 
 Units follow the covariance: km, km/s, s, km^2/s^2 (C3). Angles in the returned records are degrees where
@@ -19,33 +19,6 @@ import numpy as np
 
 from mis.stdlib.bplane import bplane_jacobian
 from mis.stdlib.estimation import check_covariance
-
-
-def jacobi_eigen(a: np.ndarray, tol: float = 1e-15, max_sweeps: int = 60) -> tuple[np.ndarray, np.ndarray]:
-    """Eigenvalues (descending) and unit eigenvectors (columns) of a symmetric matrix by cyclic Jacobi
-    rotations (STEAP JACOBI): each rotation zeroes one off-diagonal pair; sweeps until the off-diagonal norm
-    is below `tol` times the norm of the matrix."""
-    a = 0.5 * (np.asarray(a, dtype=float) + np.asarray(a, dtype=float).T)
-    n = len(a)
-    vec = np.eye(n)
-    norm = float(np.linalg.norm(a))
-    for _ in range(max_sweeps):
-        if float(np.linalg.norm(a - np.diag(np.diag(a)))) <= tol * norm:
-            break
-        for p in range(n - 1):
-            for q in range(p + 1, n):
-                if a[p, q] == 0.0:
-                    continue
-                zeta = (a[q, q] - a[p, p]) / (2.0 * a[p, q])
-                t = math.copysign(1.0, zeta) / (abs(zeta) + math.hypot(zeta, 1.0))  # the smaller rotation
-                c = 1.0 / math.hypot(t, 1.0)
-                rot = np.eye(n)
-                rot[p, p] = rot[q, q] = c
-                rot[p, q], rot[q, p] = t * c, -t * c
-                a = rot.T @ a @ rot
-                vec = vec @ rot
-    order = np.argsort(np.diag(a))[::-1]
-    return np.diag(a)[order].copy(), vec[:, order]
 
 
 @dataclass(frozen=True)
@@ -81,13 +54,17 @@ class Ellipsoid:
 
 
 def principal_axes(p3: np.ndarray) -> Ellipsoid:
-    """Eigen-decomposition of a 3x3 position or velocity block (JACOBI) and its hyperellipsoid (HYELS).
+    """Eigen-decomposition of a 3x3 position or velocity block and its hyperellipsoid (HYELS).
 
-    Each axis is signed so that its largest component is positive, and the third is the cross product of
-    the first two. The projection of the ellipsoid on a coordinate plane is the ellipse of the 2x2 marginal.
+    STEAP diagonalises by Jacobi rotations (JACOBI); LAPACK's symmetric solver (numpy.linalg.eigh) gives
+    the same eigenvalues and, for distinct ones, the same axes up to sign, which the convention below fixes:
+    major axis first, each axis signed so that its largest component is positive, and the third the cross
+    product of the first two. The projection of the ellipsoid on a coordinate plane is the ellipse of the
+    2x2 marginal.
     """
     p3 = check_covariance(p3, what="the 3x3 block")
-    lam, vec = jacobi_eigen(p3)
+    lam, vec = np.linalg.eigh(p3)
+    lam, vec = lam[::-1], vec[:, ::-1]  # eigh answers ascending; the report is major axis first
     for k in range(2):
         vec[:, k] *= math.copysign(1.0, vec[np.argmax(np.abs(vec[:, k])), k])
     vec[:, 2] = np.cross(vec[:, 0], vec[:, 1])

@@ -16,7 +16,6 @@ from mis.stdlib.reports import (
     bplane_covariance,
     eigen_report,
     ellipse,
-    jacobi_eigen,
     knowledge_sigma,
     principal_axes,
     sigmas_and_correlations,
@@ -39,18 +38,18 @@ def approach_state() -> np.ndarray:
     return keplerian_to_cartesian(Elements(a, e, math.radians(30.0), 0.7, 1.1, nu), MU_MOON)
 
 
-def test_jacobi_eigen_matches_numpy_eigh():
+def test_principal_axes_diagonalise_the_block_over_twelve_decades():
     rng = np.random.default_rng(20)
     for _ in range(20):
         a = rng.normal(size=(3, 3))
         p = a @ a.T * 10.0 ** rng.uniform(-6, 6)
-        lam, vec = jacobi_eigen(p)
-        ref_lam, ref_vec = np.linalg.eigh(p)
-        np.testing.assert_allclose(lam, ref_lam[::-1], rtol=1e-12, atol=1e-14 * ref_lam[-1])
-        gaps = np.diff(ref_lam) / ref_lam[-1]
-        if np.min(gaps) > 1e-6:  # distinct eigenvalues: the same axes up to sign
-            np.testing.assert_allclose(np.abs(vec.T @ ref_vec[:, ::-1]), np.eye(3), atol=1e-9)
-        np.testing.assert_allclose(vec @ np.diag(lam) @ vec.T, p, rtol=0, atol=1e-12 * ref_lam[-1])
+        ell = principal_axes(p)
+        ref_lam = np.linalg.eigvalsh(p)
+        np.testing.assert_allclose(ell.eigenvalues, ref_lam[::-1], rtol=1e-12, atol=1e-14 * ref_lam[-1])
+        vec = ell.axes
+        np.testing.assert_allclose(vec.T @ vec, np.eye(3), atol=1e-12)
+        assert np.linalg.det(vec) == pytest.approx(1.0, abs=1e-12)  # a right-handed frame
+        np.testing.assert_allclose(vec @ np.diag(ell.eigenvalues) @ vec.T, p, rtol=0, atol=1e-12 * ref_lam[-1])
 
 
 def test_principal_axes_of_a_repeated_eigenvalue_still_diagonalise():

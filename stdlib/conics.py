@@ -351,9 +351,9 @@ def time_since_periapsis(el: Elements, mu: float) -> float:
     """
     nu = _wrap_pm(el.nu) if el.e < 1.0 else el.nu
     if el.e < 0.9:
-        return math.sqrt(el.a**3 / mu) * eccentric_to_mean(true_to_eccentric(nu, el.e), el.e)
+        return math.sqrt(el.a**3 / mu) * true_to_mean(nu, el.e)
     if el.e > 1.1:
-        return math.sqrt(-(el.a**3) / mu) * hyperbolic_to_mean(true_to_hyperbolic(nu, el.e), el.e)
+        return math.sqrt(-(el.a**3) / mu) * true_to_mean(nu, el.e)
     d = math.tan(nu / 2.0)
     chi = 2.0 * math.sqrt(el.p) * d / (1.0 + el.e) * _atan_ratio((1.0 - el.e) / (1.0 + el.e) * d * d)
     u1 = math.sqrt(el.p) * math.sin(nu) / (1.0 + el.e * math.cos(nu))

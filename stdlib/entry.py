@@ -29,8 +29,6 @@ from dataclasses import dataclass
 
 import numpy as np
 
-ENTRY_CONDITIONS = ("gamma", "speed", "time", "lat", "lon")
-
 
 @dataclass(frozen=True)
 class EntrySigmas:

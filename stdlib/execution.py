@@ -44,7 +44,6 @@ from dataclasses import dataclass
 
 import numpy as np
 
-SOURCES = ("k", "s", "alpha", "beta")
 DISTRIBUTIONS = ("normal", "uniform")
 MAESTRO_RESOLUTION = 1e-4  # km/s: MAESTRO's resolution step, eps_v = ... + 0.0001 u, u ~ U[-1/2, 1/2]
 _Z = (0.0, 0.0, 1.0)

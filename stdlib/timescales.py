@@ -18,7 +18,6 @@ from dataclasses import dataclass
 
 SCALES = ("UTC", "TAI", "TT", "TDB")
 J2000_JD = 2451545.0
-MJD0 = 2400000.5
 DAY = 86400.0
 TT_MINUS_TAI = 32.184
 

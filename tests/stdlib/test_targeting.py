@@ -1,5 +1,5 @@
 """The targeter (mis.stdlib.targeting) and the target functions (mis.stdlib.targets), checked against
-known geometry: a conic flyby whose true velocity is known, Lambert's problem for position
+known geometry: a conic flyby whose true velocity is known, a known transfer for position
 targets, analytic systems with known roots, scipy's least squares, and impossible targets."""
 
 from __future__ import annotations
@@ -12,7 +12,7 @@ import scipy.optimize
 
 from mis.stdlib.bplane import bplane
 from mis.stdlib.conics import Elements, keplerian_to_cartesian
-from mis.stdlib.lambert import lambert
+from mis.stdlib.kepler import kepler_step
 from mis.stdlib.propagators.conic import ConicPropagator
 from mis.stdlib.targeting import cubic_line_minimum, least_squares, solve, solve_continuation
 from mis.stdlib.targets import FlybyProblem, orbit_frame, rotated_injection, spherical_dv, target_flyby
@@ -91,13 +91,15 @@ def test_outer_targeting_recovers_a_trajectory_that_misses_the_soi():
     assert ev.b_plane.rp == pytest.approx(5000.0, abs=1e-3)
 
 
-# ---- position targets: Lambert gives the truth ---------------------------------------------
+# ---- position targets: a known conic gives the truth ------------------------------------------
 
 
 def _leo_problem(control: str) -> tuple[FlybyProblem, np.ndarray, np.ndarray]:
-    r1, r2 = np.array([7000.0, -1200.0, 900.0]), np.array([-15000.0, 9000.0, 4000.0])
+    # the transfer from r1 with v1 reaches r2 after tof (Kepler's equation), so v1 is the one
+    # zero-revolution solution of Lambert's problem (r1, r2, tof) that the targeting must find
+    r1, v1 = np.array([7000.0, -1200.0, 900.0]), np.array([4.2213091, 5.3976868, 6.1879753])
     tof = 4.0 * 3600.0
-    v1, _ = lambert(MU_EARTH, r1, r2, tof)
+    r2, _ = kepler_step(MU_EARTH, r1, v1, tof)
     x0 = np.concatenate([r1, v1 + np.array([0.08, -0.05, 0.03])])  # ~100 m/s off the transfer
     problem = FlybyProblem(ConicPropagator("Earth"), 0.0, x0, "Earth",
                            {"x_f": r2[0], "y_f": r2[1], "z_f": r2[2]}, t_final=tof, control=control)
@@ -105,7 +107,7 @@ def _leo_problem(control: str) -> tuple[FlybyProblem, np.ndarray, np.ndarray]:
 
 
 @pytest.mark.parametrize(("control", "dv_max"), [("cartesian", 0.5), ("spherical", 0.05)])
-def test_final_position_targets_reproduce_lambert(control, dv_max):
+def test_final_position_targets_recover_the_velocity_of_a_known_transfer(control, dv_max):
     problem, v1, x0 = _leo_problem(control)
     assert problem.stop == "time"
     res = solve(problem.residual, np.zeros(3), np.zeros(3), tol=1e-7, dv_max=dv_max, perturbation=1e-7,

@@ -92,17 +92,6 @@ def ellipse_constant(lam, r_c: float, p_i: float) -> float:
     return 2.0 * math.log(r_c * r_c / (2.0 * math.sqrt(np.linalg.det(np.asarray(lam, float))) * p_i))
 
 
-def necessary_condition(mu, mu_star, a_tilde, lam_inv) -> float:
-    """(7.75) / BIAIM (28) as printed, with A~ = [[a1, a3], [a3, a2]], Lambda^-1 = [[l1, l3], [l3, l2]]."""
-    (a1, a3), (_, a2) = np.asarray(a_tilde, float)
-    (l1, l3), (_, l2) = np.asarray(lam_inv, float)
-    m1, m2 = mu
-    s1, s2 = mu_star
-    return ((a1 * l3 - a3 * l1) * m1 * m1 + (a3 * l2 - a2 * l3) * m2 * m2 + (a1 * l2 - a2 * l1) * m1 * m2
-            + (-a1 * l3 * s1 - a3 * l3 * s2 + a3 * l1 * s1 + a2 * l1 * s2) * m1
-            + (-a1 * l2 * s1 - a3 * l2 * s2 + a3 * l3 * s1 + a2 * l3 * s2) * m2)
-
-
 def biaim_start(mu_star, lam_inv, c2: float) -> np.ndarray:
     """BIAIM (29): the extended mu* ray on the ellipse lambda1 mu1^2 + 2 lambda3 mu1 mu2 + lambda2 mu2^2 = c^2
     (written for either axis, so that mu2* = 0 is allowed)."""
@@ -166,13 +155,6 @@ def constrained_aimpoint(mu_star, lam, c2: float, a_tilde=None, *, tol: float = 
     if best is None:
         return AimpointSolution(starts[0], math.inf, first_its, False)
     return AimpointSolution(best[0], best[1], first_its, True)
-
-
-def next_event_weight(policy: str, eta_j, phi_next_j, a_next=None) -> np.ndarray:
-    """A~ = Psi_{j+1}^T Psi_{j+1} (7.77), Psi_{j+1} from eta_{j+1} = eta_j Phi_{j+1,j}^-1 (BIAIM (27))."""
-    eta_next = np.asarray(eta_j, float) @ np.linalg.inv(np.asarray(phi_next_j, float)[:6, :6])
-    psi = psi_matrix(policy, eta_next, a_next)
-    return psi.T @ psi
 
 
 @dataclass(frozen=True)

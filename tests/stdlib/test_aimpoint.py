@@ -18,8 +18,6 @@ from mis.stdlib.aimpoint import (
     constrained_aimpoint,
     ellipse_constant,
     impact_plane_matrix,
-    necessary_condition,
-    next_event_weight,
     probability_of_impact,
     projected_covariance,
     psi_matrix,
@@ -34,6 +32,26 @@ MU = 42828.375214  # Mars
 R_MARS = 3396.19
 Z = np.array([0.0, 0.0, 1.0])
 LAM = np.array([[900.0**2, 0.4 * 900.0 * 500.0], [0.4 * 900.0 * 500.0, 500.0**2]])  # km^2
+
+
+# The truths of the constrained aimpoint: (7.75) as printed, against which the cross-product form
+# that stdlib/aimpoint.py solves is checked, and the weight A~ of (7.77) for a weighted aimpoint.
+def necessary_condition(mu, mu_star, a_tilde, lam_inv) -> float:
+    """(7.75) / BIAIM (28) as printed, with A~ = [[a1, a3], [a3, a2]], Lambda^-1 = [[l1, l3], [l3, l2]]."""
+    (a1, a3), (_, a2) = np.asarray(a_tilde, float)
+    (l1, l3), (_, l2) = np.asarray(lam_inv, float)
+    m1, m2 = mu
+    s1, s2 = mu_star
+    return ((a1 * l3 - a3 * l1) * m1 * m1 + (a3 * l2 - a2 * l3) * m2 * m2 + (a1 * l2 - a2 * l1) * m1 * m2
+            + (-a1 * l3 * s1 - a3 * l3 * s2 + a3 * l1 * s1 + a2 * l1 * s2) * m1
+            + (-a1 * l2 * s1 - a3 * l2 * s2 + a3 * l3 * s1 + a2 * l3 * s2) * m2)
+
+
+def next_event_weight(policy: str, eta_j, phi_next_j, a_next=None) -> np.ndarray:
+    """A~ = Psi_{j+1}^T Psi_{j+1} (7.77), Psi_{j+1} from eta_{j+1} = eta_j Phi_{j+1,j}^-1 (BIAIM (27))."""
+    eta_next = np.asarray(eta_j, float) @ np.linalg.inv(np.asarray(phi_next_j, float)[:6, :6])
+    psi = psi_matrix(policy, eta_next, a_next)
+    return psi.T @ psi
 
 
 def mars_approach() -> np.ndarray:

@@ -387,24 +387,9 @@ def update_mean(m: np.ndarray, h_a: np.ndarray, k_a: np.ndarray) -> np.ndarray:
     return m - np.atleast_2d(k_a) @ (np.atleast_2d(h_a) @ m)
 
 
-def initial_error_mean(layout: Layout, x: Sequence[float] | None = None, s: Sequence[float] | None = None,
-                       u: Sequence[float] | None = None, v: Sequence[float] | None = None,
-                       w: Sequence[float] | None = None) -> np.ndarray:
-    """E[e_0] = -[x'_0, x'_s0, u'_0, v'_0, w'_0] means (8.22), (8.27)-(8.28): the estimates start at zero."""
-    out = np.zeros(layout.n)
-    for block, mean in ((layout.x, x), (layout.s, s), (layout.u, u), (layout.v, v), (layout.w, w)):
-        if mean is not None:
-            out[block] = -np.asarray(mean, dtype=float)
-    return out
-
-
 def second_moment(cov: np.ndarray, mean: np.ndarray) -> np.ndarray:
     """E[e e^T] = cov + mean mean^T (8.32): ch. 8 carries second moments, not covariances."""
     mean = np.asarray(mean, dtype=float)
     return np.asarray(cov, dtype=float) + np.outer(mean, mean)
 
 
-def covariance_from_moment(moment: np.ndarray, mean: np.ndarray) -> np.ndarray:
-    """cov(e) = E[e e^T] - E[e] E[e]^T (8.32)."""
-    mean = np.asarray(mean, dtype=float)
-    return symmetrize(np.asarray(moment, dtype=float) - np.outer(mean, mean))

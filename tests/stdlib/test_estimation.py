@@ -6,6 +6,7 @@ coasts, exact rational arithmetic, and an extended Kalman filter fed perfect tra
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from fractions import Fraction
 
 import numpy as np
@@ -19,14 +20,13 @@ from mis.stdlib.estimation import (
     SingularInnovationError,
     SqrtCovariance,
     check_covariance,
-    covariance_from_moment,
     dynamic_noise,
-    initial_error_mean,
     joseph_update,
     kalman_gain,
     predict,
     predict_mean,
     second_moment,
+    symmetrize,
     update_mean,
     wls_consider_gain,
 )
@@ -36,6 +36,25 @@ from mis.stdlib.measurements import GeodeticStation, station_range, station_rang
 MU = BODIES["Earth"].gm
 LAYOUT = Layout(solve_for=("gm", "bias"), dynamic_consider=("u1", "u2"), measurement_consider=("v1",))
 GEN_LAYOUT = Layout(solve_for=("gm",), dynamic_consider=("u1",), measurement_consider=("v1",), ignore=("w1",))
+
+
+# The means and covariances of the generalized covariance analysis (ch. 8) from its moments, as the
+# tests build them.
+def initial_error_mean(layout: Layout, x: Sequence[float] | None = None, s: Sequence[float] | None = None,
+                       u: Sequence[float] | None = None, v: Sequence[float] | None = None,
+                       w: Sequence[float] | None = None) -> np.ndarray:
+    """E[e_0] = -[x'_0, x'_s0, u'_0, v'_0, w'_0] means (8.22), (8.27)-(8.28): the estimates start at zero."""
+    out = np.zeros(layout.n)
+    for block, mean in ((layout.x, x), (layout.s, s), (layout.u, u), (layout.v, v), (layout.w, w)):
+        if mean is not None:
+            out[block] = -np.asarray(mean, dtype=float)
+    return out
+
+
+def covariance_from_moment(moment: np.ndarray, mean: np.ndarray) -> np.ndarray:
+    """cov(e) = E[e e^T] - E[e] E[e]^T (8.32)."""
+    mean = np.asarray(mean, dtype=float)
+    return symmetrize(np.asarray(moment, dtype=float) - np.outer(mean, mean))
 
 
 def spd(rng: np.random.Generator, n: int, scale: np.ndarray | None = None) -> np.ndarray:

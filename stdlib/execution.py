@@ -1,4 +1,4 @@
-"""Maneuver execution errors: STEAP QCOMP / GQCOMP and MAESTRO's Monte Carlo pointing form.
+"""Maneuver execution errors: STEAP QCOMP, sampled execution errors, MAESTRO's midcourse model.
 
 References: steap-overview.md §6 ("Execution error model", (7.4)-(7.5), (7.18)-(7.23) and the
 verified QCOMP closed form); steap-subroutines.md §13.6 (QCOMP), §13.7 (GQCOMP); raeb-maestro.md
@@ -23,18 +23,13 @@ and are normal to dv and to each other. The model is undefined when dv lies alon
 
 * `qcomp`: the closed-form covariance Q~ (7.23) with the digest's verified QCOMP formulas, in the
   pole frame; equal to G diag(sigma^2) G^T.
-* `execution_error`: (7.21) for actual values of the four sources (SIMUL).
 * `sample_execution_errors`: actual sources drawn from a numpy Generator, each normal or uniform
   with the given sigma (uniform on [-sqrt 3 sigma, sqrt 3 sigma]; MAESTRO's resolution error is
   uniform, 0.0001 km/s x U[-1/2, 1/2], i.e. sigma = 1e-4/sqrt 12 km/s).
-* `execution_moments`: GQCOMP for the generalized mode: E[d_dv] = G E[p] and the second moment
-  E[d_dv d_dv^T] = G E[p p^T] G^T (steap-subroutines §13.7: GQCOMP (2)-(12) are this expansion;
-  its d_alpha sign is opposite to QCOMP's, harmless for the second moment, and (7.21)'s sign is
-  the one used here for both).
-* `maestro_actual_dv`: MAESTRO's programmed form (raeb-maestro §1.4): the actual impulse with a
-  normal proportional error plus a uniform resolution error on the magnitude and two normal
-  pointing errors along "east" E = K x dv/|K x dv| and "north" N = dv_hat x E, applied exactly
-  (the direction renormalised), not linearised.
+* `ExecutionErrorModel.maestro`: MAESTRO's midcourse model (raeb-maestro §1.4) as the four
+  sources (its programmed pointing form, applied exactly, is the truth of tests/stdlib/test_execution.py).
+  GQCOMP (steap-subroutines §13.7) is G E[p p^T] G^T; the generalized mode uses zero-mean sources,
+  where it is QCOMP.
 """
 
 from __future__ import annotations
@@ -141,12 +136,6 @@ def qcomp(dv, model: ExecutionErrorModel) -> np.ndarray:
     return rot.T @ q @ rot
 
 
-def execution_error(dv, k: float, s: float, d_alpha: float, d_beta: float, pole=_Z) -> np.ndarray:
-    """(7.21): the error d_dv of the commanded dv for actual source values (SIMUL); the actual
-    impulse is dv + d_dv (7.4)."""
-    return sensitivity(dv, pole) @ np.array([k, s, d_alpha, d_beta], dtype=float)
-
-
 def sample_sources(model: ExecutionErrorModel, rng: np.random.Generator, n: int | None = None) -> np.ndarray:
     """Actual (k, s, d_alpha, d_beta), shape (4,) or (n, 4): each source normal or uniform with
     its sigma (uniform on [-sqrt 3 sigma, sqrt 3 sigma], which has that sigma)."""
@@ -164,37 +153,3 @@ def sample_execution_errors(dv, model: ExecutionErrorModel, rng: np.random.Gener
     g = sensitivity(dv, model.pole)
     p = sample_sources(model, rng, n)
     return g @ p if n is None else p @ g.T
-
-
-def execution_moments(dv, mean, second_moment, pole=_Z) -> tuple[np.ndarray, np.ndarray]:
-    """GQCOMP (generalized mode): (E[d_dv], E[d_dv d_dv^T]) from the actual sources' mean E[p] (4,)
-    and second moment E[p p^T] (4x4), p = (k, s, d_alpha, d_beta): G E[p] and G E[p p^T] G^T
-    (steap-subroutines §13.7 (2)-(12), which expand exactly this)."""
-    g = sensitivity(dv, pole)
-    m = np.asarray(mean, dtype=float).reshape(4)
-    s = np.asarray(second_moment, dtype=float).reshape(4, 4)
-    return g @ m, g @ s @ g.T
-
-
-def source_moments(model: ExecutionErrorModel, mean=(0.0, 0.0, 0.0, 0.0)) -> tuple[np.ndarray, np.ndarray]:
-    """(E[p], E[p p^T]) of independent sources with the model's sigmas about `mean`."""
-    m = np.asarray(mean, dtype=float).reshape(4)
-    return m, np.diag(model.sigmas**2) + np.outer(m, m)
-
-
-def maestro_actual_dv(dv, sigma_v: float, sigma_a: float, rng: np.random.Generator,
-                      resolution: float = MAESTRO_RESOLUTION, pole=_Z) -> np.ndarray:
-    """MAESTRO's actual impulse (raeb-maestro §1.4): magnitude v + eps_v with eps_v = v sigma_v n +
-    resolution u (u ~ U[-1/2, 1/2]; the retro has resolution 0), direction
-    (v V + eps_e E + eps_n N)/sqrt(v^2 + eps_e^2 + eps_n^2) with eps_e, eps_n = v sigma_a n1, n2,
-    E = K x V/|K x V| and N = V x E. The same as the programmed form (which the digest checked)."""
-    dv = np.asarray(dv, dtype=float).reshape(3)
-    v = float(np.linalg.norm(dv))
-    v_hat = _unit(dv, "the impulse")
-    east = _unit(np.cross(_unit(np.asarray(pole, dtype=float), "the pole"), v_hat), "K x V")
-    north = np.cross(v_hat, east)
-    n0, n1, n2 = rng.standard_normal(3)
-    eps_v = v * sigma_v * n0 + resolution * rng.uniform(-0.5, 0.5)
-    eps_e, eps_n = v * sigma_a * n1, v * sigma_a * n2
-    direction = (v * v_hat + eps_e * east + eps_n * north) / math.sqrt(v * v + eps_e**2 + eps_n**2)
-    return (v + eps_v) * direction

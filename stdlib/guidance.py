@@ -227,7 +227,8 @@ def erran_guidance(policy: LinearPolicy, p_k, p_c, execution: ExecutionErrorMode
 def generalized_knowledge_update(p_k, mean_error, mean_ddv, moment_ddv) -> tuple[np.ndarray, np.ndarray]:
     """GENGID (14), (16) for the actual (generalized-mode) statistics: with A = [0 | I]^T,
     E[x~+] = E[x~-] - A E[d_dv] and P'_K^+ = P'_K^- + A Q~' A^T - A E[d_dv] E[x~-]^T - E[x~-] E[d_dv]^T A^T,
-    Q~' the second moment of the execution error (execution.execution_moments). Returns (P'_K^+, E[x~+])."""
+    Q~' the second moment of the execution error (execution.qcomp for zero-mean sources). Returns
+    (P'_K^+, E[x~+])."""
     p = np.array(p_k, dtype=float)
     m = np.asarray(mean_error, dtype=float).copy()
     a_e = np.zeros(p.shape[0])

@@ -1,6 +1,6 @@
 """Execution errors (mis.stdlib.execution): STEAP QCOMP's closed form against (7.21) and against the
-sample covariance of sampled errors, GQCOMP's moments against sampled means and second moments, and
-MAESTRO's programmed pointing form against QCOMP to first order."""
+sample covariance of sampled errors, and MAESTRO's programmed pointing form against QCOMP to first
+order."""
 
 from __future__ import annotations
 
@@ -10,21 +10,38 @@ import numpy as np
 import pytest
 
 from mis.stdlib.execution import (
+    MAESTRO_RESOLUTION,
     ExecutionErrorModel,
-    execution_error,
-    execution_moments,
-    maestro_actual_dv,
     qcomp,
     sample_execution_errors,
     sample_sources,
     sensitivity,
-    source_moments,
 )
 
 DV = np.array([0.0031, -0.0047, 0.0022])  # a 6 m/s midcourse, km/s
 MODEL = ExecutionErrorModel(sigma_k=0.01, sigma_s=2e-4, sigma_alpha=math.radians(0.8),
                             sigma_beta=math.radians(0.5))
 TILTED_POLE = np.array([0.0, -math.sin(0.409), math.cos(0.409)])  # an ecliptic pole in equatorial axes
+
+
+# MAESTRO's program for the actual impulse: the truth that ExecutionErrorModel.maestro is checked against.
+def maestro_actual_dv(dv, sigma_v: float, sigma_a: float, rng: np.random.Generator,
+                      resolution: float = MAESTRO_RESOLUTION, pole=(0.0, 0.0, 1.0)) -> np.ndarray:
+    """MAESTRO's actual impulse (raeb-maestro §1.4): magnitude v + eps_v with eps_v = v sigma_v n +
+    resolution u (u ~ U[-1/2, 1/2]; the retro has resolution 0), direction
+    (v V + eps_e E + eps_n N)/sqrt(v^2 + eps_e^2 + eps_n^2) with eps_e, eps_n = v sigma_a n1, n2,
+    E = K x V/|K x V| and N = V x E. The same as the programmed form (which the digest checked)."""
+    dv = np.asarray(dv, dtype=float).reshape(3)
+    v = float(np.linalg.norm(dv))
+    v_hat = dv / v
+    east = np.cross(np.asarray(pole, dtype=float) / np.linalg.norm(pole), v_hat)
+    east /= np.linalg.norm(east)
+    north = np.cross(v_hat, east)
+    n0, n1, n2 = rng.standard_normal(3)
+    eps_v = v * sigma_v * n0 + resolution * rng.uniform(-0.5, 0.5)
+    eps_e, eps_n = v * sigma_a * n1, v * sigma_a * n2
+    direction = (v * v_hat + eps_e * east + eps_n * north) / math.sqrt(v * v + eps_e**2 + eps_n**2)
+    return (v + eps_v) * direction
 
 
 def test_execution_error_is_steap_7_21_written_out():
@@ -36,7 +53,7 @@ def test_execution_error_is_steap_7_21_written_out():
         (k + s / rho) * y + (y * z * b - rho * x * a) / u,
         (k + s / rho) * z - u * b,
     ])
-    assert np.allclose(execution_error(DV, k, s, a, b), expected, rtol=1e-14, atol=0.0)
+    assert np.allclose(sensitivity(DV) @ np.array([k, s, a, b]), expected, rtol=1e-14, atol=0.0)
 
 
 def test_pointing_directions_are_normal_to_dv_and_to_each_other_with_length_rho():
@@ -80,20 +97,6 @@ def test_sampling_is_reproducible_from_the_generator_seed():
     b = sample_execution_errors(DV, MODEL, np.random.default_rng(42), n=5)
     c = sample_execution_errors(DV, MODEL, np.random.default_rng(43), n=5)
     assert np.array_equal(a, b) and not np.array_equal(a, c)
-
-
-def test_generalized_moments_match_sampled_means_and_second_moments():
-    mean = np.array([0.004, 5e-5, 0.002, -0.003])  # biased sources (generalized mode)
-    m, second = source_moments(MODEL, mean)
-    e_mean, e_second = execution_moments(DV, m, second)
-    rng = np.random.default_rng(5)
-    p = mean + sample_sources(MODEL, rng, n=200_000)
-    errors = p @ sensitivity(DV).T
-    assert np.allclose(errors.mean(axis=0), e_mean, rtol=0.0, atol=0.01 * np.abs(e_mean).max())
-    sample_second = errors.T @ errors / len(errors)
-    assert np.abs(sample_second - e_second).max() < 0.01 * np.abs(e_second).max()
-    zero_mean = execution_moments(DV, *source_moments(MODEL))
-    assert np.allclose(zero_mean[1], qcomp(DV, MODEL), rtol=1e-12) and not np.any(zero_mean[0])
 
 
 def test_maestro_programmed_form_matches_qcomp_to_first_order():

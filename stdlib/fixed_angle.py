@@ -62,12 +62,6 @@ def direction_angles(u, x_nominal) -> tuple[float, float]:
     return math.atan2(f[1], f[0]), math.asin(max(-1.0, min(1.0, f[2])))
 
 
-def direction_from_angles(beta: float, delta: float, x_nominal) -> np.ndarray:
-    """The inertial unit vector at (beta, delta) from the nominal velocity."""
-    f = velocity_frame(x_nominal)
-    return math.cos(delta) * (math.cos(beta) * f[0] + math.sin(beta) * f[1]) + math.sin(delta) * f[2]
-
-
 # ---- tables (faired curves) -------------------------------------------------------------------
 
 
@@ -172,21 +166,6 @@ def calibrate_midcourse(propagator, t_inj: float, x_inj, deviations, t_fix: floa
 def fixed_angle_midcourse(calibration: MidcourseCalibration, range_measured: float) -> np.ndarray:
     """The onboard midcourse [M7]: dr = r_m - r_n(T_pf), dV = g(dr) u along the fixed direction."""
     return calibration.gain.lookup(range_measured - calibration.r_fix_nominal) * calibration.direction
-
-
-def range_growth(dr_early, dr_fix) -> tuple[float, float]:
-    """[R1]: the mean growth factor k = dr_T,pf/dr_T of the ensemble and the 1-sigma of the ratio."""
-    ratio = np.asarray(dr_fix, float) / np.asarray(dr_early, float)
-    return float(ratio.mean()), float(ratio.std())
-
-
-def updated_range_sigma(sigma_measurement: float, prediction_fraction: float, mean_abs_dr: float) -> float:
-    """[R3] as printed: sqrt(sigma_r^2 + (fraction x mean |dr|)^2) (29 km, 6 %, 250 km -> 33 km; the
-    measurement error is not multiplied by the growth factor, §7 item 11)."""
-    return math.hypot(sigma_measurement, prediction_fraction * mean_abs_dr)
-
-
-# ---- approach ---------------------------------------------------------------------------------
 
 
 def star_angle(x_rel_moon, star_hat) -> float:

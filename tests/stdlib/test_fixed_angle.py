@@ -21,7 +21,6 @@ from mis.stdlib.fixed_angle import (
     calibrate_midcourse,
     calibrate_second_correction,
     direction_angles,
-    direction_from_angles,
     fair,
     fixed_angle_midcourse,
     flight_path_angle,
@@ -30,12 +29,11 @@ from mis.stdlib.fixed_angle import (
     perilune,
     perilune_sensitivity,
     perilune_sensitivity_exact,
-    range_growth,
     required_dv_along,
     second_midcourse,
     star_angle,
     star_deviation,
-    updated_range_sigma,
+    velocity_frame,
 )
 from mis.stdlib.kepler import kepler_step, kepler_stm
 from mis.stdlib.propagators.base import EventSpec
@@ -45,6 +43,13 @@ MU_MOON = 4902.8  # the digest's test hyperbola (§4.4)
 MU_EARTH = 398600.436233
 H = 3600.0
 R_PN = 1900.0
+
+
+# The inverse of fixed_angle.direction_angles: the direction the calibration's angles stand for.
+def direction_from_angles(beta: float, delta: float, x_nominal) -> np.ndarray:
+    """The inertial unit vector at (beta, delta) from the nominal velocity."""
+    f = velocity_frame(x_nominal)
+    return math.cos(delta) * (math.cos(beta) * f[0] + math.sin(beta) * f[1]) + math.sin(delta) * f[2]
 
 
 def hyperbola_before_perilune(t_p: float, rp: float = R_PN, v_inf: float = 0.85) -> np.ndarray:
@@ -201,9 +206,8 @@ def test_k_ratio_second_correction_reduces_the_perilune_error_left_by_the_first(
     assert rms(two) < 0.9 * rms(one)  # measured ~ -20 %; the report halves it on its n-body ensemble
 
 
-def test_folded_second_midcourse_and_range_update_reproduce_the_printed_numbers():
+def test_folded_second_midcourse_reproduces_the_printed_number():
     assert folded_dv_add(1000.0) * 1000.0 == pytest.approx(-1.3)  # [M9]: -1.3 m/s for 1000 km
-    assert updated_range_sigma(29.0, 0.06, 250.0) == pytest.approx(32.65, abs=0.01)  # [R3]: "33 km"
 
 
 # ---- midcourse --------------------------------------------------------------------------------
@@ -263,11 +267,6 @@ def test_onboard_fixed_angle_midcourse_from_a_range_measurement_shrinks_the_aim_
     # measured: ~5800 km rms uncorrected, ~310 km with the fixed-angle law (the approximation error)
     assert rms(miss_after) < 0.1 * rms(miss_before)
     assert rms(miss_noisy) < 0.2 * rms(miss_before)  # sigma_r,mc = 22 km (Table I) is tolerable
-
-
-def test_range_growth_factor_is_the_mean_ratio():
-    k, s = range_growth([100.0, 200.0, -50.0], [300.0, 640.0, -155.0])
-    assert k == pytest.approx((3.0 + 3.2 + 3.1) / 3.0) and s == pytest.approx(np.std([3.0, 3.2, 3.1]))
 
 
 def test_fair_reports_the_scatter_about_the_line():

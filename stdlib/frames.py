@@ -1,15 +1,15 @@
-"""Reference frames: ICRF, ecliptic J2000, IAU body equatorial and body-fixed frames, Earth-fixed.
+"""Reference frames: ICRF, ecliptic J2000, IAU body equatorial frames, Earth-fixed.
 
 Conventions (hold for every function here):
 
 - The inertial frame is the ICRF, taken equal to EME2000 (mean equator and equinox of J2000). The
   frame bias between them (~20 mas, 23 mas at most, i.e. < 1 m on the Earth's surface) is ignored.
 - A frame is given by the rotation matrix R from ICRF components to its own: ``x_frame = R @ x_icrf``.
-  A time-varying frame also has dR/dt (per second), so ``v_frame = R @ v + dR/dt @ x`` (``rotate_state``).
-- ``r1``, ``r2``, ``r3`` are frame (passive) rotations about x, y, z, as R1, R2, R3 in the IERS
-  Conventions and Vallado's ROT1..ROT3: ``r3(a) = [[cos a, sin a, 0], [-sin a, cos a, 0], [0, 0, 1]]``.
+  A time-varying frame also has dR/dt (per second), so ``v_frame = R @ v + dR/dt @ x``.
+- ``r1``, ``r3`` are frame (passive) rotations about x, z, as R1, R3 in the IERS Conventions and
+  Vallado's ROT1, ROT3: ``r3(a) = [[cos a, sin a, 0], [-sin a, cos a, 0], [0, 0, 1]]``.
 - Time is ET (TDB seconds past J2000), lengths km, angles radians, rates per second.
-- A body-centred inertial frame has the ICRF axes and another origin; ``to_center`` moves the origin.
+- A body-centred inertial frame has the ICRF axes and another origin.
 
 Sources: Archinal et al., "Report of the IAU Working Group on Cartographic Coordinates and Rotational
 Elements: 2009", Celest. Mech. Dyn. Astr. 109 (2011) 101-135, for the Sun, Earth, Moon and Mars (the
@@ -24,7 +24,6 @@ import functools
 import math
 from dataclasses import dataclass
 from types import MappingProxyType
-from typing import Protocol
 
 import numpy as np
 
@@ -36,12 +35,6 @@ CENTURY = 36525.0 * DAY  # Julian century, s
 OBLIQUITY_J2000 = 84381.448 * ARCSEC  # IAU 1976 mean obliquity of the ecliptic at J2000, rad
 WGS84_A = 6378.137  # km, WGS-84 semi-major axis (NIMA TR8350.2)
 WGS84_F = 1.0 / 298.257223563  # WGS-84 flattening
-
-
-class StateProvider(Protocol):
-    """What ``to_center`` needs of an ephemeris (``mis.stdlib.ephemeris.Ephemeris`` is one)."""
-
-    def state(self, body: str, center: str, et: float) -> np.ndarray: ...
 
 
 # --- elementary rotations -----------------------------------------------------------------------
@@ -69,10 +62,6 @@ def r1(angle: float) -> np.ndarray:
     return _rot(0, angle)
 
 
-def r2(angle: float) -> np.ndarray:
-    return _rot(1, angle)
-
-
 def r3(angle: float) -> np.ndarray:
     return _rot(2, angle)
 
@@ -92,18 +81,6 @@ def _chain(factors: list[tuple[int, float, float]]) -> tuple[np.ndarray, np.ndar
     return rmat, rdot
 
 
-def rotate_state(rmat: np.ndarray, rdot: np.ndarray, state: np.ndarray) -> np.ndarray:
-    """State (6,) from ICRF to a rotating frame: r' = R r, v' = R v + (dR/dt) r."""
-    state = np.asarray(state, dtype=float)
-    return np.concatenate((rmat @ state[:3], rmat @ state[3:] + rdot @ state[:3]))
-
-
-def unrotate_state(rmat: np.ndarray, rdot: np.ndarray, state: np.ndarray) -> np.ndarray:
-    """Inverse of ``rotate_state``: r = R^T r', v = R^T v' + (dR/dt)^T r'."""
-    state = np.asarray(state, dtype=float)
-    return np.concatenate((rmat.T @ state[:3], rmat.T @ state[3:] + rdot.T @ state[:3]))
-
-
 # --- inertial frames ----------------------------------------------------------------------------
 
 
@@ -113,16 +90,6 @@ def ecliptic_j2000() -> np.ndarray:
     The ecliptic pole in ICRF is the third row, [0, -sin eps, cos eps].
     """
     return r1(OBLIQUITY_J2000)
-
-
-def to_center(
-    state: np.ndarray, from_center: str, to_center: str, et: float, ephemeris: StateProvider
-) -> np.ndarray:
-    """ICRF state (6,) (or (n, 6)) relative to `from_center` -> relative to `to_center`, same axes.
-
-    x_rel_to = x_rel_from + x_from_rel_to, the last from the ephemeris at `et`.
-    """
-    return np.asarray(state, dtype=float) + ephemeris.state(from_center, to_center, et)
 
 
 # --- IAU/IAG WGCCRE rotation models ---------------------------------------------------------------
@@ -152,7 +119,7 @@ class IauRotation:
 IAU_ROTATION: MappingProxyType[str, IauRotation] = MappingProxyType({
     # Archinal et al. (2011) Table 1
     "Sun": IauRotation((286.13, 0.0), (63.87, 0.0), (84.176, 14.1844000, 0.0)),
-    # the IAU Earth model: good to ~0.1 deg; ground stations use earth_fixed()
+    # the IAU Earth model: good to ~0.1 deg; ground stations use earth_fixed_and_rate()
     "Earth": IauRotation((0.00, -0.641), (90.00, -0.557), (190.147, 360.9856235, 0.0)),
     # IAU 2009 Mars (the 2015 report adds periodic terms of < 0.01 deg in the pole)
     "Mars": IauRotation((317.68143, -0.1061), (52.88650, -0.0609), (176.630, 350.89198226, 0.0)),
@@ -226,17 +193,6 @@ def body_equatorial_and_rate(body: str, et: float) -> tuple[np.ndarray, np.ndarr
     pole's drift (alpha0, delta0 rates), not with the body's spin."""
     (ra, dec, _), (ra_dot, dec_dot, _) = rotation_angles(body, et)
     return _chain([(0, 0.5 * math.pi - dec, -dec_dot), (2, 0.5 * math.pi + ra, ra_dot)])
-
-
-def body_fixed_and_rate(body: str, et: float) -> tuple[np.ndarray, np.ndarray]:
-    """ICRF -> body-fixed R = R3(W) R1(90 deg - delta0) R3(90 deg + alpha0), and dR/dt (1/s)."""
-    (ra, dec, w), (ra_dot, dec_dot, w_dot) = rotation_angles(body, et)
-    return _chain([(2, w, w_dot), (0, 0.5 * math.pi - dec, -dec_dot), (2, 0.5 * math.pi + ra, ra_dot)])
-
-
-def body_fixed(body: str, et: float) -> np.ndarray:
-    """ICRF -> body-fixed (IAU WGCCRE): the equatorial frame turned by the prime-meridian angle W."""
-    return body_fixed_and_rate(body, et)[0]
 
 
 # --- Earth orientation: IAU 1976 precession, IAU 1980 nutation, GMST 1982 -------------------------
@@ -404,18 +360,6 @@ def earth_fixed_and_rate(et: float, dut1: float = 0.0) -> tuple[np.ndarray, np.n
     return _earth_fixed_cached(float(et), float(dut1))
 
 
-def earth_fixed(et: float, dut1: float = 0.0) -> np.ndarray:
-    """ICRF -> Earth-fixed rotation matrix (see ``earth_fixed_and_rate`` for the model)."""
-    return earth_fixed_and_rate(et, dut1)[0]
-
-
-def earth_angular_velocity(et: float, dut1: float = 0.0) -> np.ndarray:
-    """Angular velocity (3,) of the Earth-fixed frame in ICRF components, rad/s: [w]x = (dR/dt)^T R."""
-    rmat, rdot = earth_fixed_and_rate(et, dut1)
-    skew = rdot.T @ rmat
-    return np.array([skew[2, 1], skew[0, 2], skew[1, 0]])
-
-
 # --- ground stations ------------------------------------------------------------------------------
 
 
@@ -433,23 +377,6 @@ def geodetic_to_ecef(lat: float, lon: float, alt: float) -> np.ndarray:
     ])
 
 
-def station_state(lat: float, lon: float, alt: float, et: float, dut1: float = 0.0) -> np.ndarray:
-    """ICRF state (6,) of a ground station relative to the Earth's centre, km and km/s.
-
-    Geodetic lat, east lon (rad) and alt (km) on WGS-84; r = R^T p, v = (dR/dt)^T p with R the
-    ``earth_fixed`` matrix (the station is fixed in the Earth frame; plate motion is ignored).
-    """
-    p = geodetic_to_ecef(lat, lon, alt)
-    rmat, rdot = earth_fixed_and_rate(et, dut1)
-    return np.concatenate((rmat.T @ p, rdot.T @ p))
-
-
-def geodetic_up(lat: float, lon: float, et: float, dut1: float = 0.0) -> np.ndarray:
-    """Unit normal (3,) of the WGS-84 ellipsoid at (lat, lon), in ICRF."""
-    normal = np.array([math.cos(lat) * math.cos(lon), math.cos(lat) * math.sin(lon), math.sin(lat)])
-    return earth_fixed(et, dut1).T @ normal
-
-
 def _local_vertical(station: np.ndarray, up: np.ndarray | None) -> np.ndarray:
     vertical = station[:3] if up is None else np.asarray(up, dtype=float)
     return vertical / np.linalg.norm(vertical)
@@ -458,8 +385,9 @@ def _local_vertical(station: np.ndarray, up: np.ndarray | None) -> np.ndarray:
 def elevation(station: np.ndarray, sc_state_rel_earth: np.ndarray, up: np.ndarray | None = None) -> float:
     """Elevation (rad) of the spacecraft above the station's horizon, both ICRF relative to Earth.
 
-    The horizon is normal to `up` (e.g. ``geodetic_up``); by default to the station's geocentric
-    radius vector, which differs from the ellipsoid normal by up to 0.19 deg (at 45 deg latitude).
+    The horizon is normal to `up` (e.g. the ellipsoid normal in ICRF); by default to the station's
+    geocentric radius vector, which differs from the ellipsoid normal by up to 0.19 deg (at 45 deg
+    latitude).
     """
     station = np.asarray(station, dtype=float)
     rho = np.asarray(sc_state_rel_earth, dtype=float)[:3] - station[:3]
@@ -467,18 +395,3 @@ def elevation(station: np.ndarray, sc_state_rel_earth: np.ndarray, up: np.ndarra
     return math.asin(min(1.0, max(-1.0, sin_el)))
 
 
-def azimuth(station: np.ndarray, sc_state_rel_earth: np.ndarray, up: np.ndarray | None = None) -> float:
-    """Azimuth (rad, [0, 2 pi), from north through east) of the spacecraft seen from the station.
-
-    East is the direction of the station's inertial velocity (the Earth's rotation carries it east),
-    so `station` must be a full state from ``station_state``; `up` as in ``elevation``.
-    """
-    station = np.asarray(station, dtype=float)
-    vertical = _local_vertical(station, up)
-    east = station[3:] - (station[3:] @ vertical) * vertical
-    if not np.linalg.norm(east) > 0.0:
-        raise ValueError("azimuth needs the station velocity (a state from station_state)")
-    east /= np.linalg.norm(east)
-    north = np.cross(vertical, east)
-    rho = np.asarray(sc_state_rel_earth, dtype=float)[:3] - station[:3]
-    return math.atan2(float(rho @ east), float(rho @ north)) % (2.0 * math.pi)

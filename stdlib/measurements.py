@@ -167,7 +167,7 @@ def station_state_and_jacobian(station: Station, et: float, dut1: float = 0.0,
                                earth: tuple[np.ndarray, np.ndarray] | None = None) -> tuple[np.ndarray, np.ndarray]:
     """ICRF state (6,) of the station relative to the Earth's centre and d(state)/d(parameters) (6xk).
 
-    r = R^T p, v = (dR/dt)^T p with R = frames.earth_fixed (as frames.station_state), so the station
+    r = R^T p, v = (dR/dt)^T p with R, dR/dt = frames.earth_fixed_and_rate, so the station
     partials of STAPRL become [R^T; (dR/dt)^T] dp/d(parameters).
     """
     p, dp = station.fixed_position()

@@ -9,6 +9,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from stations import geodetic_up, station_state
+
 from mis.stdlib import frames
 from mis.stdlib.ephemeris import Ephemeris
 from mis.stdlib.timescales import to_et
@@ -17,6 +19,17 @@ DEG = math.pi / 180.0
 ARCSEC = DEG / 3600.0
 DSS14 = (35.4259 * DEG, -116.8895 * DEG, 1.002)  # Goldstone DSS-14: geodetic lat, east lon, alt km
 ETS = st.floats(min_value=-9.0e8, max_value=1.6e9)  # 1971 .. 2050
+
+
+def earth_fixed(et: float, dut1: float = 0.0) -> np.ndarray:
+    return frames.earth_fixed_and_rate(et, dut1)[0]
+
+
+def earth_angular_velocity(et: float, dut1: float = 0.0) -> np.ndarray:
+    """Angular velocity (3,) of the Earth-fixed frame in ICRF components, rad/s: [w]x = (dR/dt)^T R."""
+    rmat, rdot = frames.earth_fixed_and_rate(et, dut1)
+    skew = rdot.T @ rmat
+    return np.array([skew[2, 1], skew[0, 2], skew[1, 0]])
 
 
 @pytest.fixture(scope="module")
@@ -34,19 +47,9 @@ def _assert_rotation(rmat: np.ndarray) -> None:
 @given(et=ETS)
 def test_every_frame_matrix_is_orthonormal_with_det_plus_one(et: float) -> None:
     _assert_rotation(frames.ecliptic_j2000())
-    _assert_rotation(frames.earth_fixed(et))
+    _assert_rotation(frames.earth_fixed_and_rate(et)[0])
     for body in ("Sun", "Earth", "Moon", "Mars"):
         _assert_rotation(frames.body_equatorial(body, et))
-        _assert_rotation(frames.body_fixed(body, et))
-
-
-@settings(max_examples=25, deadline=None)
-@given(et=ETS)
-def test_rotate_then_unrotate_state_round_trips(et: float) -> None:
-    state = np.array([7000.0, -1200.0, 300.0, 1.2, 7.1, -0.4])
-    for rmat, rdot in (frames.earth_fixed_and_rate(et), frames.body_fixed_and_rate("Moon", et)):
-        back = frames.unrotate_state(rmat, rdot, frames.rotate_state(rmat, rdot, state))
-        np.testing.assert_allclose(back, state, rtol=0, atol=1e-10)
 
 
 def test_ecliptic_pole_in_icrf_is_zero_minus_sin_eps_cos_eps() -> None:
@@ -63,15 +66,6 @@ def test_sun_lies_on_the_ecliptic_j2000_within_arcseconds(eph: Ephemeris, epoch:
     sun = frames.ecliptic_j2000() @ eph.position("Sun", "Earth", et)
     latitude = math.asin(sun[2] / np.linalg.norm(sun))
     assert abs(latitude) < 2.0 * ARCSEC  # the Earth wobbles about the EMB by < 1"
-
-
-def test_to_center_moves_the_origin_with_the_ephemeris(eph: Ephemeris) -> None:
-    et = 3.0e8
-    sc_rel_moon = np.array([1838.0, 0.0, 0.0, 0.0, 1.63, 0.0])
-    sc_rel_earth = frames.to_center(sc_rel_moon, "Moon", "Earth", et, eph)
-    np.testing.assert_allclose(sc_rel_earth - sc_rel_moon, eph.state("Moon", "Earth", et), rtol=1e-15)
-    back = frames.to_center(sc_rel_earth, "Earth", "Moon", et, eph)
-    np.testing.assert_allclose(back, sc_rel_moon, rtol=0, atol=1e-9)
 
 
 def test_moon_pole_and_prime_meridian_at_j2000_equal_the_iau_2009_values_by_hand() -> None:
@@ -104,14 +98,6 @@ def test_body_equatorial_axes_are_pole_and_ascending_node() -> None:
         node = np.cross(z_icrf, frames.pole(body, et))
         np.testing.assert_allclose(rmat[2], frames.pole(body, et), atol=1e-15)
         np.testing.assert_allclose(rmat[0], node / np.linalg.norm(node), atol=1e-15)
-
-
-def test_body_fixed_prime_meridian_is_w_east_of_the_node() -> None:
-    et = -2.0e8
-    (_, _, w), _ = frames.rotation_angles("Mars", et)
-    equatorial = frames.body_equatorial("Mars", et)
-    meridian = frames.body_fixed("Mars", et)[0]  # body-fixed x in ICRF
-    np.testing.assert_allclose(equatorial @ meridian, [math.cos(w), math.sin(w), 0.0], atol=1e-15)
 
 
 def test_mars_pole_at_j2000_is_the_iau_2009_value() -> None:
@@ -157,15 +143,15 @@ def test_earth_fixed_matches_vallado_example_3_15_j2000_position() -> None:
     # yp = 0.333309") is not modelled here: it accounts for ~16 m.
     et = to_et("2004-04-06T07:51:28.386009")
     r_itrf = np.array([-1033.4793830, 7901.2952754, 6380.3565958])
-    r_j2000 = frames.earth_fixed(et, dut1=-0.4399619).T @ r_itrf
+    r_j2000 = earth_fixed(et, dut1=-0.4399619).T @ r_itrf
     assert np.linalg.norm(r_j2000 - [5102.5096, 6123.01152, 6378.1363]) < 0.025
 
 
 def test_earth_angular_velocity_is_the_iers_rate_about_the_pole_of_date() -> None:
     et = to_et("2025-03-01T06:00:00")
-    omega = frames.earth_angular_velocity(et)
+    omega = earth_angular_velocity(et)
     assert np.linalg.norm(omega) == pytest.approx(7.292115e-5, rel=1e-6)
-    pole_of_date = frames.earth_fixed(et)[2]
+    pole_of_date = earth_fixed(et)[2]
     angle = math.acos(min(1.0, omega @ pole_of_date / np.linalg.norm(omega)))
     assert angle < 0.2 * ARCSEC
     # precession has carried the pole ~0.14 deg from ICRF z by 2025
@@ -174,7 +160,7 @@ def test_earth_angular_velocity_is_the_iers_rate_about_the_pole_of_date() -> Non
 
 def test_goldstone_radius_and_velocity_are_omega_r_cos_lat() -> None:
     lat, lon, alt = DSS14
-    state = frames.station_state(lat, lon, alt, to_et("2025-03-01T06:00:00"))
+    state = station_state(lat, lon, alt, to_et("2025-03-01T06:00:00"))
     radius = np.linalg.norm(state[:3])
     assert radius == pytest.approx(6372.0, abs=1.0)
     speed = np.linalg.norm(state[3:])
@@ -188,39 +174,23 @@ def test_goldstone_radius_and_velocity_are_omega_r_cos_lat() -> None:
 def test_station_velocity_is_the_central_difference_of_station_position(epoch: str) -> None:
     lat, lon, alt = DSS14
     et, h = to_et(epoch), 1.0
-    fd = (frames.station_state(lat, lon, alt, et + h)[:3] - frames.station_state(lat, lon, alt, et - h)[:3])
-    velocity = frames.station_state(lat, lon, alt, et)[3:]
+    fd = (station_state(lat, lon, alt, et + h)[:3] - station_state(lat, lon, alt, et - h)[:3])
+    velocity = station_state(lat, lon, alt, et)[3:]
     assert np.abs(fd / (2.0 * h) - velocity).max() < 1e-9
 
 
 def test_earth_fixed_rate_is_the_central_difference_of_the_matrix() -> None:
     et, h = 7.0e8, 1.0  # truncation error of the difference ~ omega^3 h^2 / 6 = 7e-14
     rmat_dot = frames.earth_fixed_and_rate(et)[1]
-    fd = (frames.earth_fixed(et + h) - frames.earth_fixed(et - h)) / (2.0 * h)
+    fd = (earth_fixed(et + h) - earth_fixed(et - h)) / (2.0 * h)
     assert np.abs(fd - rmat_dot).max() < 1e-12
-
-
-def test_moon_fixed_rate_is_the_central_difference_of_the_matrix() -> None:
-    et, h = -3.0e8, 60.0
-    rmat_dot = frames.body_fixed_and_rate("Moon", et)[1]
-    fd = (frames.body_fixed("Moon", et + h) - frames.body_fixed("Moon", et - h)) / (2.0 * h)
-    assert np.abs(fd - rmat_dot).max() < 1e-13
-
-
-@pytest.mark.parametrize("epoch", ["1980-01-01T00:00:00", "2000-01-01T12:00:00", "2030-01-01T00:00:00"])
-def test_iau_earth_rotation_model_agrees_with_earth_fixed_to_a_tenth_of_a_degree(epoch: str) -> None:
-    # two independent models: the WGCCRE Earth (linear pole and W) and precession-nutation-GMST
-    et = to_et(epoch)
-    m = frames.body_fixed("Earth", et) @ frames.earth_fixed(et).T
-    angle = math.degrees(math.acos(min(1.0, (np.trace(m) - 1.0) / 2.0)))
-    assert angle < 0.15
 
 
 def test_elevation_straight_above_the_station_is_90_deg() -> None:
     lat, lon, alt = DSS14
     et = to_et("2025-03-01T06:00:00")
-    station = frames.station_state(lat, lon, alt, et)
-    up = frames.geodetic_up(lat, lon, et)
+    station = station_state(lat, lon, alt, et)
+    up = geodetic_up(lat, lon, et)
     above = np.concatenate((station[:3] + 40000.0 * up, np.zeros(3)))
     assert math.degrees(frames.elevation(station, above, up)) == pytest.approx(90.0, abs=1e-6)
     radial = np.concatenate((station[:3] * 7.0, np.zeros(3)))
@@ -230,29 +200,21 @@ def test_elevation_straight_above_the_station_is_90_deg() -> None:
     assert 89.7 < tilt < 89.9
 
 
-def test_elevation_and_azimuth_match_an_earth_fixed_enu_computation() -> None:
+def test_elevation_matches_an_earth_fixed_enu_computation() -> None:
     lat, lon, alt = DSS14
     et = to_et("2025-03-01T06:00:00")
-    station = frames.station_state(lat, lon, alt, et)
-    up = frames.geodetic_up(lat, lon, et)
+    station = station_state(lat, lon, alt, et)
+    up = geodetic_up(lat, lon, et)
     # east, north, up of the WGS-84 ellipsoid in Earth-fixed axes
     east = np.array([-math.sin(lon), math.cos(lon), 0.0])
     north = np.array([-math.sin(lat) * math.cos(lon), -math.sin(lat) * math.sin(lon), math.cos(lat)])
     zenith = np.array([math.cos(lat) * math.cos(lon), math.cos(lat) * math.sin(lon), math.sin(lat)])
-    rmat = frames.earth_fixed(et)
+    rmat = earth_fixed(et)
     for az, el in ((0.0, 10.0), (90.0, 0.0), (200.0, 45.0), (315.0, 80.0)):
         a, e = az * DEG, el * DEG
         los = math.cos(e) * (math.cos(a) * north + math.sin(a) * east) + math.sin(e) * zenith
         sc = np.concatenate((station[:3] + 2.0e5 * (rmat.T @ los), np.zeros(3)))
         assert math.degrees(frames.elevation(station, sc, up)) == pytest.approx(el, abs=1e-5)
-        azimuth = math.degrees(frames.azimuth(station, sc, up))
-        assert abs((azimuth - az + 180.0) % 360.0 - 180.0) < 1e-5
-
-
-def test_azimuth_needs_the_station_velocity() -> None:
-    station = np.array([6378.0, 0.0, 0.0, 0.0, 0.0, 0.0])
-    with pytest.raises(ValueError, match="station velocity"):
-        frames.azimuth(station, np.array([7000.0, 10.0, 0.0]))
 
 
 def test_unknown_body_has_no_rotation_model() -> None:

@@ -10,10 +10,11 @@ import math
 import numpy as np
 import pytest
 from scipy.optimize import brentq
+from stations import station_state
 
 from mis.stdlib.bodies import BODIES
 from mis.stdlib.conics import Elements, keplerian_to_cartesian, mean_to_true, true_to_mean
-from mis.stdlib.frames import earth_fixed, station_state
+from mis.stdlib.frames import earth_fixed_and_rate
 from mis.stdlib.kepler import kepler_step
 from mis.stdlib.measurements import (
     C_LIGHT,
@@ -149,7 +150,7 @@ def test_light_time_range_matches_a_solve_on_the_exact_conic():
 
 def test_visibility_is_false_below_the_elevation_mask():
     st, _ = station_state_and_jacobian(GOLDSTONE, ET)
-    rot = earth_fixed(ET).T
+    rot = earth_fixed_and_rate(ET)[0].T
     lat, lon = GOLDSTONE.lat, GOLDSTONE.lon
     up = rot @ np.array([math.cos(lat) * math.cos(lon), math.cos(lat) * math.sin(lon), math.sin(lat)])
     north = rot @ np.array([-math.sin(lat) * math.cos(lon), -math.sin(lat) * math.sin(lon), math.cos(lat)])

@@ -10,8 +10,7 @@ centre in ICRF axes; optical ones take spacecraft and body positions with any co
 
 Parameter groups (``Measurement.partials`` keys; components in ``Measurement.names``):
 
-- ``station``: (lat, lon, alt) of a ``GeodeticStation`` (WGS-84) or (radius, lat, lon) of a
-  ``SphericalStation`` (STEAP STAPRL, geocentric latitude); the ``GeocentricStation`` has none.
+- ``station``: (lat, lon, alt) of a ``GeodeticStation`` (WGS-84); the ``GeocentricStation`` has none.
 - ``bias``: an additive measurement bias (STEAP BIAS), partial 1.
 - ``target_position``: the observed body's position (x, y, z): d/dX_p = -d/dX (TRAKS C, D).
 - ``target_elements``: the body's orbital elements (a, e, i, raan, argp, M) through TARPRL, if given.
@@ -112,31 +111,6 @@ class GeodeticStation:
 
     def fixed_up(self) -> np.ndarray | None:
         """The ellipsoid normal: the horizon of the elevation mask."""
-        return _radial(self.lat, self.lon)
-
-
-@dataclass(frozen=True)
-class SphericalStation:
-    """A STEAP station (STAPRL): geocentric radius R (km), geocentric latitude and east longitude (rad)."""
-
-    radius: float
-    lat: float
-    lon: float
-    names: ClassVar[tuple[str, ...]] = ("radius", "lat", "lon")
-
-    def fixed_position(self) -> tuple[np.ndarray, np.ndarray]:
-        """p = R (cos lat cos lon, cos lat sin lon, sin lat) and dp/d(R, lat, lon) (STAPRL, negated)."""
-        sl, cl = math.sin(self.lat), math.cos(self.lat)
-        so, co = math.sin(self.lon), math.cos(self.lon)
-        r = self.radius
-        jac = np.array([
-            [cl * co, -r * sl * co, -r * cl * so],
-            [cl * so, -r * sl * so, r * cl * co],
-            [sl, r * cl, 0.0],
-        ])
-        return r * _radial(self.lat, self.lon), jac
-
-    def fixed_up(self) -> np.ndarray | None:
         return _radial(self.lat, self.lon)
 
 
@@ -407,28 +381,6 @@ def optical_range_sigma(range_: float, radius: float, sigma_alpha: float) -> flo
     """1-sigma of r = R / sin alpha for a 1-sigma `sigma_alpha` on the semi-subtended angle, TN D-6461 [R4]:
     |dr/d alpha| sigma_alpha = r sqrt(r^2 - R^2) / R sigma_alpha (~ r^2 sigma_alpha / R)."""
     return range_ * math.sqrt(range_ * range_ - radius * radius) / radius * sigma_alpha
-
-
-def star_line_distance(x_sc: np.ndarray, target: np.ndarray, star: np.ndarray, *,
-                       target_elements: Elements | None = None, bias: float = 0.0) -> Measurement:
-    """D = r_l cos theta = s . (X_p - X) (km): the range from the subtended angle times the cosine of the
-    star-to-body angle, TN D-6461 [A1] (the position along the star line). d/dX = -s."""
-    rho_vec, _ = _line_of_sight(x_sc, target)
-    s = np.asarray(star, dtype=float)
-    s = s / np.linalg.norm(s)
-    return _measurement(float(s @ rho_vec), np.concatenate((-s, np.zeros(3))),
-                        _target_groups(-s, target_elements), bias)
-
-
-def star_line_distance_from_angles(alpha: float, theta: float, radius: float, sigma_alpha: float,
-                                   sigma_theta: float) -> tuple[float, float]:
-    """(D, sigma_D) from a measured semi-subtended angle and star-to-body angle, TN D-6461 [A1], [R4]:
-    D = R cos theta / sin alpha, dD/d alpha = -D cos alpha / sin alpha, dD/d theta = -R sin theta / sin alpha
-    (independent angle errors)."""
-    d = radius * math.cos(theta) / math.sin(alpha)
-    d_alpha = -d * math.cos(alpha) / math.sin(alpha)
-    d_theta = -radius * math.sin(theta) / math.sin(alpha)
-    return d, math.hypot(d_alpha * sigma_alpha, d_theta * sigma_theta)
 
 
 # ---- occultation -----------------------------------------------------------------------------------

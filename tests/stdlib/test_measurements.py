@@ -21,15 +21,12 @@ from mis.stdlib.measurements import (
     GeocentricStation,
     GeodeticStation,
     MeasurementGeometryError,
-    SphericalStation,
     apparent_diameter,
     element_position_jacobian,
     occultation,
     optical_range,
     optical_range_sigma,
     star_direction,
-    star_line_distance,
-    star_line_distance_from_angles,
     star_planet_angle,
     station_range,
     station_range_rate,
@@ -42,7 +39,6 @@ MU_M = BODIES["Moon"].gm
 ET = 8.0e8  # 2025-05-09
 X_SC = np.array([150000.0, 200000.0, 50000.0, -0.5, 0.8, 0.2])  # translunar coast, relative to the Earth
 GOLDSTONE = GeodeticStation(math.radians(35.4267), math.radians(-116.8900), 1.0)
-MADRID = SphericalStation(6370.0, math.radians(40.2), math.radians(-4.25))
 MOON_ELEMENTS = Elements(384400.0, 0.0549, math.radians(5.1), math.radians(125.0), math.radians(318.0), 1.3)
 MOON = keplerian_to_cartesian(MOON_ELEMENTS, MU_E + MU_M)[:3]
 STAR = star_direction(math.radians(101.287), math.radians(-16.716))  # Sirius
@@ -82,8 +78,7 @@ def test_geodetic_station_matches_frames_station_state():
     np.testing.assert_allclose(state, expected, rtol=0, atol=1e-12)
 
 
-@pytest.mark.parametrize("station", [GOLDSTONE, MADRID, GeocentricStation()],
-                         ids=["geodetic", "spherical", "geocentre"])
+@pytest.mark.parametrize("station", [GOLDSTONE, GeocentricStation()], ids=["geodetic", "geocentre"])
 @pytest.mark.parametrize("model", [station_range, station_range_rate], ids=["range", "range_rate"])
 @pytest.mark.parametrize("light_time", [False, True], ids=["geometric", "light_time"])
 def test_ground_partials_match_central_differences(model, station, light_time):
@@ -198,7 +193,6 @@ def _optical_cases():
         "star_planet_angle": lambda x, tgt, el=None: star_planet_angle(x, tgt, STAR, target_elements=el),
         "apparent_diameter": lambda x, tgt, el=None: apparent_diameter(x, tgt, 1737.4, target_elements=el),
         "optical_range": lambda x, tgt, el=None: optical_range(x, tgt, 1737.4, target_elements=el),
-        "star_line_distance": lambda x, tgt, el=None: star_line_distance(x, tgt, STAR, target_elements=el),
     }
 
 
@@ -240,17 +234,6 @@ def test_optical_range_sigma_reproduces_tn_d6461_29_km():
     """TN D-6461: 10 arcsec on the Earth's semi-subtended angle gives 29 km at r ~ 61,900 km."""
     sigma = optical_range_sigma(61900.0, 6378.165, math.radians(10.0 / 3600.0))
     assert round(sigma) == 29
-
-
-def test_star_line_distance_from_angles_matches_the_geometry():
-    rho = MOON - X_SC[:3]
-    alpha = math.asin(1737.4 / np.linalg.norm(rho))
-    theta = star_planet_angle(X_SC, MOON, STAR).value
-    d, sigma = star_line_distance_from_angles(alpha, theta, 1737.4, 1e-5, 2e-5)
-    assert d == pytest.approx(star_line_distance(X_SC, MOON, STAR).value, rel=1e-12)
-    grad = central(lambda p: 1737.4 * math.cos(p[1]) / math.sin(p[0]), np.array([alpha, theta]),
-                   np.full(2, 1e-8))
-    assert sigma == pytest.approx(math.hypot(grad[0] * 1e-5, grad[1] * 2e-5), rel=1e-6)
 
 
 def test_undefined_geometry_raises_a_measurement_error():

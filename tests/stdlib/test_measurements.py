@@ -1,7 +1,7 @@
 """Measurement models (mis.stdlib.measurements) against independent truths: central finite differences of
 every analytic partial, the time derivative of range along a two-body trajectory, a light-time solve on
-the exact conic, frames.station_state, the elevation mask, TN D-6461's printed range accuracy, and
-constructed occultation geometry."""
+the exact conic, the station state from its definition (tests/stdlib/stations.py), the elevation mask,
+TN D-6461's printed range accuracy, and constructed occultation geometry."""
 
 from __future__ import annotations
 

@@ -11,14 +11,12 @@ G = d(targets)/d(state at t_K) after the last impulse (VARADA differencing, guid
 and Phi the propagator's STM along that trajectory. It is a second-order cone program.
 `ConvexImpulses` builds it once with cvxpy Parameters (J, the right-hand side J dv^0 - r, a
 trust-region centre and radius, and a per-impulse bound): the problem is DPP, so cvxpy compiles it
-on the first solve and every later solve (a new linearisation, a Monte Carlo sample) only
-refills the parameters.
+on the first solve and every later solve (a new linearisation) only refills the parameters.
 
 `correct_multi_impulse` is the nonlinear correction: sequential convex programming, re-linearised
 about the corrected trajectory after every solve, until the nonlinear miss is within tolerance and
 the impulses stop moving; if the miss is still out of tolerance it hands the impulses to
-targeting.solve (minimum-norm Newton on the active impulses). `monte_carlo_linear` re-solves the
-compiled problem for a set of initial-state deviations (linear targets, r = eta_0 dx).
+targeting.solve (minimum-norm Newton on the active impulses).
 
 The single impulse at any candidate epoch is a feasible point of the same program, so the convex
 optimum is no worse than any single-impulse minimum-norm law on the same targets (the test
@@ -238,30 +236,3 @@ def _polish(sequence: ImpulseSequence, dvs: np.ndarray, tol, its: int, history, 
     return _result(sequence, out, res.residual, tol, its, True, res.reason, history, caught)
 
 
-def monte_carlo_linear(program: ConvexImpulses, jacobian, eta0, deviations) -> tuple[np.ndarray, np.ndarray]:
-    """Re-solve the compiled program (no recompilation) for initial-state deviations dx_i (n x 6):
-    r_i = eta0 dx_i (eta0 = G Phi(t_K, t0), the targets' sensitivity to the state at t0), impulses
-    w_i with J w_i = -r_i. Returns (impulses (n x K x 3), totals (n,)); nan where a solve failed."""
-    dx = np.atleast_2d(np.asarray(deviations, dtype=float))
-    out = np.full((len(dx), program.n_impulses, 3), math.nan)
-    totals = np.full(len(dx), math.nan)
-    for i, d in enumerate(dx):
-        sol = program.solve(jacobian, -np.asarray(eta0, float) @ d[:6])
-        if sol.ok:
-            out[i], totals[i] = sol.dvs, sol.total
-    return out, totals
-
-
-def initial_sensitivity(sequence: ImpulseSequence) -> np.ndarray:
-    """eta0 = d(miss)/d(x0) of the uncorrected sequence: G Phi(t_K, t0)."""
-    x, phis = sequence.flown(np.zeros((len(sequence.times), 3)), stm=True)
-    t_k = float(sequence.times[-1])
-    g = variation_matrix(lambda y: sequence.final(t_k, y), x, sequence.state_steps)
-    phi = np.eye(6)
-    for p in reversed(phis):
-        phi = phi @ p
-    first = float(sequence.times[0])
-    if first != sequence.t0:
-        x0 = np.asarray(sequence.x0, float)
-        phi = phi @ sequence.propagator.propagate(sequence.t0, x0, first, stm=True).stm
-    return g @ phi

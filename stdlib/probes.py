@@ -12,9 +12,7 @@ site frame; STEAP IPCS: the planet's equator or the subsolar frame), DIMPCP's L 
 
 * `miniprobe_dv` (MINIQ (2)): dV^i = l w {cos[phi + (i-1) 2pi/3] u + sin[...] v}, i = 1, 2, 3: the
   three release velocities, 120 deg apart about the spin axis (TPPROP's printed roll recursion
-  (5)-(6) is not a rotation; MINIQ's spacing is used). `miniprobe_dv_partials` are (8)-(12) with
-  the printed u, v partials (15)-(18); `release_covariance` is Q^i (7) for independent errors in
-  p = (w, l, alpha, delta, phi).
+  (5)-(6) is not a rotation; MINIQ's spacing is used).
 * `desired_b_from_site` (DIMPCP): the (B.T, B.R) whose conic hits the site direction at the
   entry radius before periapsis, B = [r sin f + sqrt(r^2 sin^2 f - 4 a r (1 + cos f))]/2 (24) from
   the corrected (22), direction (rho - S cos f)/sin f (32); an untargetable direction (closer to
@@ -57,13 +55,6 @@ def release_axes(ra: float, dec: float) -> tuple[np.ndarray, np.ndarray]:
     return np.array([sa, -ca, 0.0]), np.array([sd * ca, sd * sa, -cd])
 
 
-def release_axes_partials(ra: float, dec: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """MINIQ (15)-(18): du/da, dv/da, du/dd (= 0), dv/dd."""
-    sa, ca, sd, cd = math.sin(ra), math.cos(ra), math.sin(dec), math.cos(dec)
-    return (np.array([ca, sa, 0.0]), np.array([-sd * sa, sd * ca, 0.0]), np.zeros(3),
-            np.array([cd * ca, cd * sa, sd]))
-
-
 def spin_axis(ra: float, dec: float) -> np.ndarray:
     """H = (cos d cos a, cos d sin a, sin d)."""
     return np.array([math.cos(dec) * math.cos(ra), math.cos(dec) * math.sin(ra), math.sin(dec)])
@@ -74,30 +65,6 @@ def miniprobe_dv(omega: float, ell: float, ra: float, dec: float, phi: float) ->
     u, v = release_axes(ra, dec)
     return np.array([ell * omega * (math.cos(phi + k * SPACING) * u + math.sin(phi + k * SPACING) * v)
                      for k in range(3)])
-
-
-def miniprobe_dv_partials(omega: float, ell: float, ra: float, dec: float, phi: float) -> np.ndarray:
-    """MINIQ (8)-(12): d dV^i_j / d p_m, shape (3 probes, 3 components, 5 parameters) with
-    p = (omega, ell, alpha, delta, phi)."""
-    u, v = release_axes(ra, dec)
-    du_a, dv_a, du_d, dv_d = release_axes_partials(ra, dec)
-    out = np.empty((3, 3, 5))
-    for k in range(3):
-        c, s = math.cos(phi + k * SPACING), math.sin(phi + k * SPACING)
-        out[k, :, 0] = ell * (c * u + s * v)  # (8)
-        out[k, :, 1] = omega * (c * u + s * v)  # (9)
-        out[k, :, 2] = ell * omega * (c * du_a + s * dv_a)  # (10)
-        out[k, :, 3] = ell * omega * (c * du_d + s * dv_d)  # (11)
-        out[k, :, 4] = ell * omega * (-s * u + c * v)  # (12)
-    return out
-
-
-def release_covariance(omega: float, ell: float, ra: float, dec: float, phi: float, sigmas) -> np.ndarray:
-    """MINIQ (7): Q^i_jk = sum_m (d dV_j/d p_m)(d dV_k/d p_m) E[dp_m^2], independent errors with the
-    standard deviations `sigmas` of (omega, ell, alpha, delta, phi). Shape (3, 3, 3), one per probe."""
-    jac = miniprobe_dv_partials(omega, ell, ra, dec, phi)
-    var = np.asarray(sigmas, float) ** 2
-    return np.einsum("ijm,ikm,m->ijk", jac, jac, var)
 
 
 def site_direction(dec: float, ra: float, site_frame: np.ndarray) -> np.ndarray:

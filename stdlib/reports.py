@@ -80,23 +80,6 @@ def eigen_report(p: np.ndarray) -> tuple[Ellipsoid, Ellipsoid]:
     return principal_axes(p[:3, :3]), principal_axes(p[3:6, 3:6])
 
 
-def knowledge_sigma(p: np.ndarray) -> tuple[float, float]:
-    """(sigma position, sigma velocity) RSS: sqrt(trace) of the 3x3 blocks (knowledge-vs-time curves)."""
-    p = np.asarray(p, dtype=float)
-    return math.sqrt(max(float(np.trace(p[:3, :3])), 0.0)), math.sqrt(max(float(np.trace(p[3:6, 3:6])), 0.0))
-
-
-def sigmas_and_correlations(p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Standard deviations and correlation coefficients rho_ij = P_ij / (sigma_i sigma_j), as ERRAN prints
-    them (zero where a variance is zero)."""
-    p = check_covariance(p)
-    sigma = np.sqrt(np.diag(p))
-    scale = np.outer(sigma, sigma)
-    rho = np.divide(p, scale, out=np.zeros_like(p), where=scale > 0.0)
-    np.fill_diagonal(rho, np.where(sigma > 0.0, 1.0, 0.0))
-    return sigma, rho
-
-
 @dataclass(frozen=True)
 class BPlaneCovariance:
     """B-plane statistics of a prediction event (values, their 4x4 covariance and the 1-sigma ellipse)."""

@@ -31,9 +31,6 @@ steap-subroutines.md §7.1-§7.6; raeb-maestro.md §2.5 (MAESTRO's generalized N
   solution (MAESTRO MFG's critical-plane step); with more targets than controls `solve` hands
   over to `least_squares`, the GAUSLS hybrid Gauss / best-step steepest descent with the
   convergence test (9.10) C1 |du| + C2 |dy| < eps.
-* **Accuracy continuation** (§4.4, TARGET LEVELS/ACC): `solve_continuation` targets a sequence of
-  functions (the same problem at increasing propagator accuracy), computing the Jacobian at the
-  first (low) level only and reusing it at the later levels (MATX = 1), or at every level.
 
 Non-convergence is a returned result (`TargetResult.converged` False, with the reason), never an
 exception; only malformed arguments raise.
@@ -350,34 +347,6 @@ def solve(
         reason = reason and f"newton: {newton_reason}; then descent: {reason}"
     return _result(not reason, run.u, run.value, run.r, run.history, run.iterations, ev, reason, run.method,
                    run.jac)
-
-
-def solve_continuation(funs: Sequence[Fun], u0, target, *, tols: Sequence, recompute_jacobian: bool = False,
-                       **kwargs) -> TargetResult:
-    """Accuracy-level continuation (§4.4; TARGET LEVELS, ACC, MATX).
-
-    funs[k] is the target function at accuracy level k (low first) and tols[k] its tolerance.
-    The Jacobian is computed at the first level and reused unchanged at the later ones
-    (MATX = 1), or recomputed at every level (recompute_jacobian, MATX = 2). Returns the last
-    level's result, with every level's result in `stages`, the histories joined and the
-    evaluations summed; it stops at the first level that does not converge.
-    """
-    if len(funs) != len(tols) or not funs:
-        raise ValueError("need one tolerance per accuracy level, and at least one level")
-    stages: list[TargetResult] = []
-    u, jac = np.array(u0, dtype=float), None
-    for k, (fun, tol) in enumerate(zip(funs, tols, strict=True)):
-        reuse = k > 0 and not recompute_jacobian and jac is not None
-        res = solve(fun, u, target, tol=tol, initial_jacobian=jac if reuse else None,
-                    jacobian_updates=0 if reuse else None, **kwargs)
-        stages.append(res)
-        if not res.converged:
-            res = replace(res, reason=f"accuracy level {k}: {res.reason}")
-            break
-        u, jac = res.u, res.jacobian if res.jacobian is not None else jac
-    history = tuple(r for s in stages for r in s.history)
-    return replace(res, history=history, iterations=sum(s.iterations for s in stages),
-                   evaluations=sum(s.evaluations for s in stages), stages=tuple(stages))
 
 
 def cubic_line_minimum(f0: float, df0: float, f_mid: float, f_end: float, lam: float, alpha: float = 0.5):

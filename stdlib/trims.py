@@ -63,10 +63,10 @@ def plane_change_velocity(r_node, v_minus, delta_i: float) -> np.ndarray:
     return c * v + (1.0 - c) * float(r_hat @ v) * r_hat + s * np.cross(r_hat, v)
 
 
-def plane_change_dv(r_node, v_minus, delta_i: float) -> float:
-    """|dv3| = 2 sin(|di|/2) |R x V-| (§2.7)."""
-    r_hat = np.asarray(r_node, float) / np.linalg.norm(r_node)
-    return 2.0 * math.sin(0.5 * abs(delta_i)) * float(np.linalg.norm(np.cross(r_hat, v_minus)))
+def plane_change_dv(h: float, r_node: float, delta_i: float) -> float:
+    """|dv3| = 2 sin(|di|/2) |R x V-| (§2.7), with |R x V-| = h / r_node for the unit nodal radius R
+    (h the angular momentum per unit mass, r_node the radius at the node)."""
+    return 2.0 * math.sin(0.5 * abs(delta_i)) * h / r_node
 
 
 @dataclass(frozen=True)
@@ -129,7 +129,7 @@ def trim_cost(mu: float, x, r_d: float, i_d: float, *, pole=Z, m0: float | None 
         node = _unit(node)
         anomalies = [math.atan2(float(d @ q_hat), float(d @ peri)) for d in (node, -node)]
         r_node = max(p_i / (1.0 + e_i * math.cos(f)) for f in anomalies)
-    dv3 = 2.0 * math.sin(0.5 * abs(delta_i)) * math.sqrt(mu * p_i) / r_node  # |R x V-| = h_i / r_node
+    dv3 = plane_change_dv(math.sqrt(mu * p_i), r_node, delta_i)
     total = dv1 + dv2 + dv3
     fuel = fuel_for_dv(m0, total, isp) if m0 is not None else math.nan
     return TrimCost(dv1, dv2, dv3, total, case, delta_i, r_node, fuel)

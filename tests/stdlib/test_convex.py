@@ -16,8 +16,6 @@ from mis.stdlib.convex import (
     ConvexImpulses,
     ImpulseSequence,
     correct_multi_impulse,
-    initial_sensitivity,
-    monte_carlo_linear,
 )
 from mis.stdlib.laws import FixedTimeOfArrival, FlybyContext, MinimumMidcourseFuel
 from mis.stdlib.propagators.conic import ConicPropagator
@@ -109,25 +107,6 @@ def test_an_impulse_cap_splits_the_correction_over_the_candidate_epochs():
     norms = np.linalg.norm(capped.dvs, axis=1)
     assert norms.max() <= cap * (1.0 + 1e-6) and np.count_nonzero(norms > 1e-6) >= 2
     assert capped.total >= free.total * (1.0 - 1e-6)
-
-
-def test_monte_carlo_reuses_the_compiled_problem_and_never_needs_more_than_one_impulse():
-    sequence = ImpulseSequence(PROP, 0.0, TRUTH, TIMES, final_residual(B_AIM))
-    _, jac = sequence.linearize(np.zeros((3, 3)))
-    eta0 = initial_sensitivity(sequence)
-    program = ConvexImpulses(3, 2)
-    rng = np.random.default_rng(2)
-    dx = rng.normal(size=(50, 6)) * np.array([5.0] * 3 + [1e-3] * 3)
-    program.solve(jac, -eta0 @ dx[0])
-    compiled = program.problem._cache.param_prog
-    dvs, totals = monte_carlo_linear(program, jac, eta0, dx)
-    assert program.problem._cache.param_prog is compiled and np.all(np.isfinite(totals))
-    b0 = jac[:, :3]  # the first epoch is t0: J_1 = eta0[:, 3:]
-    assert np.allclose(b0, eta0[:, 3:], rtol=1e-6, atol=1e-9 * np.abs(b0).max())
-    for d, w, total in zip(dx, dvs, totals, strict=True):
-        assert np.allclose(jac @ w.ravel(), -eta0 @ d, atol=1e-6 * max(1.0, np.abs(eta0 @ d).max()))
-        single = -np.linalg.pinv(b0) @ (eta0 @ d)  # the linear 2VBP at t0 (7.37)
-        assert total <= np.linalg.norm(single) * (1.0 + 1e-6)
 
 
 def test_flown_sequence_reproduces_a_single_propagation():

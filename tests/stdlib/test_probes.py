@@ -24,8 +24,6 @@ from mis.stdlib.probes import (
     first_estimate,
     impact_site,
     miniprobe_dv,
-    miniprobe_dv_partials,
-    release_covariance,
     site_direction,
     spin_axis,
     target_miniprobes,
@@ -75,28 +73,6 @@ def test_release_velocities_form_an_equilateral_triangle_about_the_spin_axis():
         assert math.degrees(math.acos(a @ b / speed**2)) == pytest.approx(120.0, abs=1e-10)
     # probe i is turned by +120 deg about H from probe i-1 (MINIQ's spacing, not TPPROP's printed recursion)
     assert np.cross(dv[0], dv[1]) @ h > 0.0
-
-
-def test_miniq_partials_match_finite_differences():
-    jac = miniprobe_dv_partials(*P)
-    for m in range(5):
-        h = 1e-6
-        plus, minus = list(P), list(P)
-        plus[m] += h
-        minus[m] -= h
-        fd = (miniprobe_dv(*plus) - miniprobe_dv(*minus)) / (2 * h)
-        assert np.allclose(jac[:, :, m], fd, atol=1e-9)
-
-
-def test_release_covariance_matches_monte_carlo():
-    sigmas = np.array([1e-3, 2e-3, 1e-3, 2e-3, 1.5e-3])
-    q = release_covariance(*P, sigmas)
-    rng = np.random.default_rng(20240611)
-    draws = np.array(P) + rng.standard_normal((40000, 5)) * sigmas
-    samples = np.array([miniprobe_dv(*d) for d in draws])
-    for i in range(3):
-        mc = np.cov(samples[:, i, :].T)
-        assert np.allclose(q[i], mc, rtol=0.05, atol=0.03 * np.max(np.abs(q[i])))
 
 
 # ---- DIMPCP / IMPCT --------------------------------------------------------------------------

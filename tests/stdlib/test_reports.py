@@ -16,9 +16,7 @@ from mis.stdlib.reports import (
     bplane_covariance,
     eigen_report,
     ellipse,
-    knowledge_sigma,
     principal_axes,
-    sigmas_and_correlations,
 )
 
 MU_MOON = BODIES["Moon"].gm
@@ -74,8 +72,6 @@ def test_eigen_report_sigmas_semi_axes_and_projections():
         xy = ell.projections["xy"]
         assert xy.smaa >= math.sqrt(block[0, 0]) * (1 - 1e-12) >= xy.smia * (1 - 1e-12)
         assert xy.smaa**2 + xy.smia**2 == pytest.approx(block[0, 0] + block[1, 1], rel=1e-12)
-    expected = (math.sqrt(np.trace(p[:3, :3])), math.sqrt(np.trace(p[3:, 3:])))
-    assert knowledge_sigma(p) == pytest.approx(expected)
 
 
 @pytest.mark.parametrize("theta0", [30.0, -60.0, 0.0, 90.0, 135.0])
@@ -128,10 +124,6 @@ def test_bplane_sigmas_match_a_monte_carlo_of_the_exact_bplane():
     assert smaa_mc == pytest.approx(lin.smaa, rel=5.0 / math.sqrt(2.0 * n_samples))
 
 
-def test_sigmas_and_correlations_and_the_guard():
-    p = np.array([[4.0, 1.0, 0.0], [1.0, 1.0, 0.0], [0.0, 0.0, 0.0]])
-    sigma, rho = sigmas_and_correlations(p)
-    np.testing.assert_allclose(sigma, [2.0, 1.0, 0.0])
-    assert rho[0, 1] == pytest.approx(0.5) and rho[2, 2] == 0.0 and rho[0, 0] == 1.0
+def test_principal_axes_refuse_a_matrix_that_is_no_covariance():
     with pytest.raises(CovarianceError):
         principal_axes(np.array([[1.0, 2.0, 0.0], [2.0, 1.0, 0.0], [0.0, 0.0, 1.0]]))

@@ -14,7 +14,7 @@ from mis.stdlib.bplane import bplane
 from mis.stdlib.conics import Elements, keplerian_to_cartesian
 from mis.stdlib.kepler import kepler_step
 from mis.stdlib.propagators.conic import ConicPropagator
-from mis.stdlib.targeting import cubic_line_minimum, least_squares, solve, solve_continuation
+from mis.stdlib.targeting import cubic_line_minimum, least_squares, solve
 from mis.stdlib.targets import FlybyProblem, orbit_frame, rotated_injection, spherical_dv, target_flyby
 
 MU_MARS = 42828.375214
@@ -239,19 +239,6 @@ def test_fewer_targets_than_controls_take_the_minimum_norm_step():
     res = solve(lambda u: a @ u, np.zeros(3), b, tol=1e-12)
     assert res.converged and res.iterations == 1
     assert np.allclose(res.u, np.linalg.pinv(a) @ b, atol=1e-12)
-
-
-def test_accuracy_continuation_reuses_the_low_level_jacobian():
-    def level(bias):
-        return lambda u: np.array([math.sinh(u[0]) + u[1] + bias, u[0] - 2.0 * u[1] ** 3 + bias])
-
-    res = solve_continuation([level(1e-3), level(1e-6), level(0.0)], [0.3, 0.3], [1.0, 0.5],
-                             tols=[1e-4, 1e-7, 1e-12])
-    assert res.converged and len(res.stages) == 3
-    low = res.stages[0].jacobian
-    assert all(np.array_equal(s.jacobian, low) for s in res.stages[1:])  # MATX = 1: never recomputed
-    # without Jacobian evaluations, later levels cost one evaluation per (accepted) iterate
-    assert all(s.evaluations == s.iterations + 1 for s in res.stages[1:])
 
 
 def test_gausls_minimum_miss_matches_scipy_least_squares():

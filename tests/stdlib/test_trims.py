@@ -68,10 +68,9 @@ def test_hohmann_from_an_ellipse_matches_vis_viva(r_p, r_a):
 
 def test_plane_change_is_2_v_sin_half_angle_and_maestros_22_94_m_s_per_degree():
     v = math.sqrt(MU / R_D)
-    r_node, v_minus = np.array([R_D, 0.0, 0.0]), np.array([0.0, v, 0.0])
-    dv = plane_change_dv(r_node, v_minus, math.radians(10.0))
+    dv = plane_change_dv(R_D * v, R_D, math.radians(10.0))  # a circle: h = r v at every node
     assert dv == pytest.approx(2 * v * math.sin(math.radians(5.0)), rel=1e-14)
-    per_degree = plane_change_dv(r_node, v_minus, math.radians(1e-3)) / 1e-3
+    per_degree = plane_change_dv(R_D * v, R_D, math.radians(1e-3)) / 1e-3
     assert per_degree * 1000.0 == pytest.approx(22.94, abs=0.005)  # m/s per degree (raeb-maestro §2.7)
 
 
@@ -81,7 +80,8 @@ def test_plane_change_velocity_turns_the_plane_by_di_about_the_node():
     assert np.linalg.norm(v_plus) == pytest.approx(np.linalg.norm(v_minus), rel=1e-15)
     h0, h1 = np.cross(r_node, v_minus), np.cross(r_node, v_plus)
     assert math.acos(h0 @ h1 / (np.linalg.norm(h0) * np.linalg.norm(h1))) == pytest.approx(0.2, rel=1e-12)
-    assert np.linalg.norm(v_plus - v_minus) == pytest.approx(plane_change_dv(r_node, v_minus, 0.2), rel=1e-12)
+    dv = plane_change_dv(float(np.linalg.norm(h0)), float(np.linalg.norm(r_node)), 0.2)
+    assert np.linalg.norm(v_plus - v_minus) == pytest.approx(dv, rel=1e-12)
 
 
 def test_trim_of_a_circle_at_the_right_radius_is_the_plane_change_alone():

@@ -1,4 +1,4 @@
-"""Injection conditions (JPL form) <-> Cartesian state, as STEAP CONVRT (steap-subroutines §3.8).
+"""Injection conditions (JPL form) -> Cartesian state, as STEAP CONVRT (steap-subroutines §3.8).
 
 The injection conditions are radius r (km), declination dec (rad), right ascension ra (rad),
 speed v (km/s), flight-path angle gamma (rad, above the local horizontal) and azimuth (rad, from
@@ -12,12 +12,6 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-
-
-def _wrap(angle: float) -> float:
-    """Angle in [0, 2 pi) (a tiny negative angle would otherwise round to 2 pi)."""
-    w = angle % (2.0 * math.pi)
-    return 0.0 if w >= 2.0 * math.pi else w
 
 
 @dataclass(frozen=True, slots=True)
@@ -53,22 +47,3 @@ def injection_to_cartesian(inj: Injection) -> np.ndarray:
     return np.concatenate([inj.r * up, vel])
 
 
-def cartesian_to_injection(x: np.ndarray) -> Injection:
-    """Injection conditions of a state (inverse of CONVRT).
-
-    ra in [0, 2 pi), dec in [-pi/2, pi/2], gamma in [-pi/2, pi/2], azimuth in [0, 2 pi).
-    At a pole ra is set to 0 (and east, north follow from it); for a vertical velocity the
-    azimuth is set to 0. Raises ValueError for r = 0 or v = 0.
-    """
-    x = np.asarray(x, dtype=float)
-    r_vec, v_vec = x[:3], x[3:6]
-    r, v = float(np.linalg.norm(r_vec)), float(np.linalg.norm(v_vec))
-    if r == 0.0 or v == 0.0:
-        raise ValueError("injection conditions need r > 0 and v > 0")
-    dec = math.atan2(r_vec[2], math.hypot(r_vec[0], r_vec[1]))
-    ra = _wrap(math.atan2(r_vec[1], r_vec[0]))
-    up, east, north = local_frame(dec, ra)
-    v_up, v_east, v_north = float(v_vec @ up), float(v_vec @ east), float(v_vec @ north)
-    gamma = math.atan2(v_up, math.hypot(v_east, v_north))
-    azimuth = _wrap(math.atan2(v_east, v_north))
-    return Injection(r, dec, ra, v, gamma, azimuth)

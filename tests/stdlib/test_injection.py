@@ -1,4 +1,4 @@
-"""Injection conditions <-> Cartesian (STEAP CONVRT)."""
+"""Injection conditions -> Cartesian (STEAP CONVRT) against its printed formulas and its inverse."""
 
 from __future__ import annotations
 
@@ -10,9 +10,37 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from mis.stdlib.conics import cartesian_to_keplerian
-from mis.stdlib.injection import Injection, cartesian_to_injection, injection_to_cartesian
+from mis.stdlib.injection import Injection, injection_to_cartesian, local_frame
 
 MU_EARTH = 398600.4418
+
+
+# The inverse of CONVRT (no run needs it): the truth of the round trip below.
+def _wrap(angle: float) -> float:
+    """Angle in [0, 2 pi) (a tiny negative angle would otherwise round to 2 pi)."""
+    w = angle % (2.0 * math.pi)
+    return 0.0 if w >= 2.0 * math.pi else w
+
+
+def cartesian_to_injection(x: np.ndarray) -> Injection:
+    """Injection conditions of a state (inverse of CONVRT).
+
+    ra in [0, 2 pi), dec in [-pi/2, pi/2], gamma in [-pi/2, pi/2], azimuth in [0, 2 pi).
+    At a pole ra is set to 0 (and east, north follow from it); for a vertical velocity the
+    azimuth is set to 0. Raises ValueError for r = 0 or v = 0.
+    """
+    x = np.asarray(x, dtype=float)
+    r_vec, v_vec = x[:3], x[3:6]
+    r, v = float(np.linalg.norm(r_vec)), float(np.linalg.norm(v_vec))
+    if r == 0.0 or v == 0.0:
+        raise ValueError("injection conditions need r > 0 and v > 0")
+    dec = math.atan2(r_vec[2], math.hypot(r_vec[0], r_vec[1]))
+    ra = _wrap(math.atan2(r_vec[1], r_vec[0]))
+    up, east, north = local_frame(dec, ra)
+    v_up, v_east, v_north = float(v_vec @ up), float(v_vec @ east), float(v_vec @ north)
+    gamma = math.atan2(v_up, math.hypot(v_east, v_north))
+    azimuth = _wrap(math.atan2(v_east, v_north))
+    return Injection(r, dec, ra, v, gamma, azimuth)
 
 
 def angle_diff(a: float, b: float) -> float:

@@ -127,20 +127,6 @@ def _pole_frame(pole: np.ndarray) -> np.ndarray:
     return np.array([e1, np.cross(k, e1), k])
 
 
-def impact_inclination(x_rel: np.ndarray, mu: float, equator_pole: np.ndarray) -> float:
-    """Signed inclination of IMPACT's convention for a hyperbolic state (the inverse of `desired_b`).
-
-    |i| = angle(h, equator pole); the sign is that of B . pole: with IMPACT (19)-(25) as printed,
-    sin i > 0 puts B (the side of the body the asymptote passes) on the pole's side.
-    """
-    x = np.asarray(x_rel, dtype=float)
-    _, b_vec, _, _ = _asymptote_and_b(x, mu)
-    k = _unit(np.asarray(equator_pole, dtype=float), "the pole")
-    h_hat = _unit(np.cross(x[:3], x[3:6]), "the angular momentum")
-    i = math.acos(max(-1.0, min(1.0, float(h_hat @ k))))
-    return -i if float(b_vec @ k) < 0.0 else i
-
-
 def desired_b(
     s_hat: np.ndarray, v_inf: float, mu: float, r_ca: float, inclination: float, pole: np.ndarray,
     equator_pole: np.ndarray | None = None,

@@ -17,7 +17,6 @@ from mis.stdlib.bplane import (
     bplane_jacobian,
     desired_b,
     ecliptic_pole_icrf,
-    impact_inclination,
     linear_bplane,
 )
 from mis.stdlib.conics import Elements, keplerian_to_cartesian, true_to_hyperbolic
@@ -241,7 +240,7 @@ def test_desired_b_reproduces_a_hyperbola_with_the_requested_rca_and_inclination
     k = ecliptic_pole_icrf()
     bp = bplane(x, MU_MARS, k)
     signed = i if bp.b_vec @ Z > 0.0 else -i
-    assert impact_inclination(x, MU_MARS, Z) == pytest.approx(signed, abs=1e-10)
+    assert bplane(x, MU_MARS, Z).inclination == pytest.approx(i, abs=1e-10)
     got = desired_b(bp.s_hat, bp.v_inf, MU_MARS, rp, signed, k, Z)
     assert got == pytest.approx((bp.b_dot_t, bp.b_dot_r), abs=1e-8 * bp.b_mag)
     other = desired_b(bp.s_hat, bp.v_inf, MU_MARS, rp, -signed, k, Z)
@@ -269,7 +268,10 @@ def test_desired_b_periapsis_state_has_the_requested_rca_and_inclination(i_deg):
     assert (bp.b_dot_t, bp.b_dot_r) == pytest.approx((bt, br), rel=1e-10, abs=1e-8)
     assert bp.rp == pytest.approx(r_ca, rel=1e-12) and np.allclose(bp.s_hat, s, atol=1e-12)
     assert math.cos(bplane(x, mu, Z).inclination) == pytest.approx(math.cos(math.radians(i_deg)), abs=1e-12)
-    assert impact_inclination(x, mu, Z) == pytest.approx(math.remainder(math.radians(i_deg), 2 * math.pi))
+    # IMPACT's sign: sin i > 0 puts B (the side the asymptote passes) on the pole's side
+    equatorial = bplane(x, mu, Z)
+    signed = equatorial.inclination if float(equatorial.b_vec @ Z) >= 0.0 else -equatorial.inclination
+    assert signed == pytest.approx(math.remainder(math.radians(i_deg), 2 * math.pi))
 
 
 def test_desired_b_rejects_an_inclination_below_the_asymptote_declination():

@@ -152,12 +152,6 @@ def elements(eph: Ephemeris, body: str, ets: np.ndarray) -> np.ndarray:
     return osculating(np.concatenate((x[:, :3] @ rot.T, x[:, 3:] @ rot.T), axis=1), _mu(body))
 
 
-def displacement(eph: Ephemeris, body: str, ets: np.ndarray, delta: np.ndarray) -> np.ndarray:
-    """(n, 3) ICRF r(el(t) + δ) − r(el(t)) of `body` about its primary (exactly 0 for δ = 0)."""
-    el = elements(eph, body, ets)
-    return (positions(el + np.asarray(delta, dtype=float)) - positions(el)) @ ecliptic_j2000()
-
-
 # ---- the offset ephemeris --------------------------------------------------------------------------
 
 

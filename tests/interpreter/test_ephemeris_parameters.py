@@ -76,6 +76,13 @@ def covariance_text_run(text: str):
     return covariance_run(checked_scenario(text))
 
 
+# The moved position straight from the elements: the finite differences of the TARPRL partials.
+def displacement(eph: Ephemeris, body: str, ets: np.ndarray, delta: np.ndarray) -> np.ndarray:
+    """(n, 3) ICRF r(el(t) + δ) − r(el(t)) of `body` about its primary (exactly 0 for δ = 0)."""
+    el = ee.elements(eph, body, ets)
+    return (ee.positions(el + np.asarray(delta, dtype=float)) - ee.positions(el)) @ ecliptic_j2000()
+
+
 def _independent_offset(eph: Ephemeris, body: str, et: float, delta: np.ndarray) -> np.ndarray:
     """r(el + δ) − r(el) of `body` about its primary through the scalar conics routines (ICRF)."""
     rot = ecliptic_j2000()
@@ -139,8 +146,8 @@ def test_tarprl_position_partials_match_central_differences_column_by_column(bod
     for j, h in enumerate(steps):
         d = np.zeros(6)
         d[j] = h
-        plus = ee.displacement(eph, body, np.array([T_2026]), d)[0]
-        minus = ee.displacement(eph, body, np.array([T_2026]), -d)[0]
+        plus = displacement(eph, body, np.array([T_2026]), d)[0]
+        minus = displacement(eph, body, np.array([T_2026]), -d)[0]
         numeric = (plus - minus) / (2 * h)
         assert np.linalg.norm(jac[:, j] - numeric) < 1e-6 * np.linalg.norm(numeric), ee.ELEMENTS[j]
 

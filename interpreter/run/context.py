@@ -4,8 +4,9 @@ express states as the output contract wants them (elements, B-plane)."""
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -13,7 +14,12 @@ from mis.interpreter.frontend.graph import EventGraph, Node
 from mis.interpreter.frontend.model.scenario import Scenario
 from mis.stdlib import bplane, conics, frames, reports
 from mis.stdlib.environment import Environment
+from mis.interpreter.run.modes import NominalMode
 from mis.stdlib.propagators.base import Propagator
+
+if TYPE_CHECKING:
+    from mis.interpreter.navigation.covariance import CovarianceLayer
+    from mis.interpreter.navigation.simulation import SampleLayer
 
 
 class Failure(RuntimeError):
@@ -42,21 +48,30 @@ class RunContext:
     vehicle: Vehicle
     t_start: float
     output_center: str
-    nav: Any = None  # the covariance layer (navigation.CovarianceLayer) in covariance and simulate modes
-    sample: Any = None  # the sample layer (simulation.SampleLayer) in simulate mode
+    strategy: NominalMode = field(default_factory=NominalMode)  # the mode's layers (run/modes.py)
     seed: int = 0
     sample_index: int = 0
     graph: EventGraph | None = None  # handlers that create events add nodes to it
     done: set[str] = field(default_factory=set)  # the events executed so far
-    make_propagator: Any = None  # (environment, center) -> a propagator of the mission's plugin
+    make_propagator: Callable[[Environment, str], Propagator] | None = None  # a propagator of the mission's plugin
     solved: dict[str, Any] = field(default_factory=dict)  # initial states solved before the run
-    emit: Any = None  # (vehicle, et, x relative to the propagator's centre) -> None: set by the runner
+    emit: Callable[[str, float, np.ndarray], None] | None = None  # (vehicle, et, x): set by the runner
     aim_bias: dict[tuple[str, str], np.ndarray] = field(default_factory=dict)  # (vehicle, body) -> dμ imparted
     # what a guidance law leaves, by event name, for a later event of the run (TN D-6461: the fixed-angle
     # midcourse's calibration and Δr, the first approach maneuver's D_1 and calibration members)
     law_state: dict[str, dict[str, Any]] = field(default_factory=dict)
     recorders: list[Any] = field(default_factory=list)  # the runner's, for the records of released probes
     probe_nav: dict[str, dict[str, Any]] = field(default_factory=dict)  # released probe -> its measurement counts
+
+    @property
+    def nav(self) -> CovarianceLayer | None:
+        """The covariance layer, for navigation code (handlers ask `strategy`)."""
+        return self.strategy.nav
+
+    @property
+    def sample(self) -> SampleLayer | None:
+        """The sample layer, for navigation code (handlers ask `strategy`)."""
+        return self.strategy.sample
 
     def emit_covariance(self, vehicle: str, record: dict[str, Any]) -> None:
         """Record the covariance of another vehicle (a released probe: /covariance/<probe>)."""

@@ -7,6 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
+from mis.interpreter.run.modes import CovarianceMode, NominalMode, SampleMode
 from mis.interpreter.run.context import Failure, RunContext, Vehicle
 from mis.interpreter.navigation.generalized import ActualLayer
 from mis.interpreter.frontend.graph import EventGraph, build
@@ -86,19 +87,29 @@ def run(s: Scenario, mode: str, out: Path | None, recorders: list[Recorder] | No
     env.window = reach(s, graph, start)  # a shifted ephemeris is refit there only
     ctx = RunContext(s, mode, env, propagator, vehicle, start, s.mission.center, graph=graph,
                      make_propagator=make_propagator, solved=solved)
-    if mode in ("covariance", "simulate"):
-        ctx.nav = CovarianceLayer(s, graph, env, make_propagator)
-    if mode == "covariance" and actual_world(s) is not None:  # generalized covariance (STEAP ch. 8)
-        try:
-            ctx.nav.actual = ActualLayer(ctx.nav, s, env)
-        except Failure as e:
-            return failed_before_start(s, mode, e, recs)
-    if mode == "simulate":
-        ctx.seed, ctx.sample_index = seed, index
-        actual_env = actual_environment(s, env)
-        ctx.sample = SampleLayer(ctx.nav, np.random.default_rng([seed, index]), make_propagator(actual_env),
-                                 actual_world(s), make_propagator=make_propagator, actual_env=actual_env)
+    try:
+        ctx.strategy = strategy(mode, ctx, seed, index)
+    except Failure as e:
+        return failed_before_start(s, mode, e, recs)
     return Runner(ctx, graph, recs).run()
+
+
+def strategy(mode: str, ctx: RunContext, seed: int, index: int) -> NominalMode:
+    """The layers a run in `mode` carries (run/modes.py): a covariance layer in covariance and
+    simulate modes (with the generalized covariance's actual moments when covariance mode has a
+    `world actual`, STEAP ch. 8), and in simulate mode one sample of the actual world."""
+    s, env, make = ctx.scenario, ctx.env, ctx.make_propagator
+    if mode not in ("covariance", "simulate"):
+        return NominalMode()
+    nav = CovarianceLayer(s, ctx.graph, env, make)
+    if mode == "covariance":
+        if actual_world(s) is not None:
+            nav.actual = ActualLayer(nav, s, env)
+        return CovarianceMode(nav)
+    ctx.seed, ctx.sample_index = seed, index
+    actual_env = actual_environment(s, env)
+    return SampleMode(nav, SampleLayer(nav, np.random.default_rng([seed, index]), make(actual_env),
+                                       actual_world(s), make_propagator=make, actual_env=actual_env))
 
 
 def run_montecarlo(s: Scenario, out: Path, *, samples: int, seed: int, workers: int | None = None,

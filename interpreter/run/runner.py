@@ -26,7 +26,6 @@ from mis.interpreter.frontend.model.kinds import EVENT_KINDS, MODES, STATISTICAL
 from mis.interpreter.run.handlers import HANDLERS
 from mis.interpreter.frontend.model.scenario import Scenario
 from mis.interpreter.navigation.covariance import NavigationError
-from mis.interpreter.navigation.simulation import label_final, label_record, simulation_summary
 from mis.stdlib.ephemeris import EphemerisRangeError
 from mis.stdlib.propagators.base import Arc, EventSpec, PropagationError
 from mis.stdlib.timescales import et_to_iso
@@ -162,7 +161,7 @@ class Runner:
         When an unresolved geometric event has an event before it (`soi_entry(Moon) - 1 h`), the
         propagation looks ahead in chunks without moving the vehicle until it finds the
         geometric event, then moves the vehicle only as far as the earliest event due."""
-        v, nav = self.ctx.vehicle, self.ctx.nav
+        v, nav = self.ctx.vehicle, self.ctx.strategy.nav  # its measurement plan
         limit = self.ctx.t_start + self.ctx.scenario.mission.max_duration
         target = next_static.et if next_static is not None else min(v.et + CHUNK, limit)
         if next_static is not None and next_static.et < v.et - EPOCH_TOL:
@@ -179,7 +178,7 @@ class Runner:
         arcs: list[Arc] = []
         t, x = v.et, v.x
         while True:
-            arc = self.ctx.propagator.propagate(t, x, stop, stm=nav is not None, events=specs)
+            arc = self.ctx.propagator.propagate(t, x, stop, stm=self.ctx.strategy.linearized, events=specs)
             arcs.append(arc)
             t_next = self._resolved(arc, v.et)
             if next_static is not None or measurement is not None:
@@ -258,23 +257,23 @@ class Runner:
 
     def _move(self, v: Vehicle, arc: Arc, t: float) -> None:
         """The vehicle to epoch t along the arc; the covariance layer along with it."""
-        nav, sample = self.ctx.nav, self.ctx.sample
-        if nav is not None and nav.started and t != v.et:
+        nav = self.ctx.strategy.covariance()
+        if nav is not None and t != v.et:
             stm = arc.stm if t == arc.t1 else self.ctx.propagator.propagate(v.et, v.x, t, stm=True).stm
             phi_a = nav.advance(v.et, v.x, t, stm)
-            if sample is not None and phi_a is not None:
+            if phi_a is not None:
                 try:
-                    sample.advance(v.et, t, phi_a)
+                    self.ctx.strategy.advance(v.et, t, phi_a)
                 except NavigationError as e:
                     raise Failure(str(e), e.et, e.event) from None
         v.x = arc.state(t) if t != arc.t1 else arc.x1
         v.et = t
-        if nav is not None and nav.started:
+        if nav is not None:
             for r in self.recorders:
                 r.covariance(v.name, nav.record(t))
 
     def _measure(self, et: float) -> None:
-        v, nav, sample = self.ctx.vehicle, self.ctx.nav, self.ctx.sample
+        v, nav, sample = self.ctx.vehicle, self.ctx.strategy.nav, self.ctx.strategy.sample
         x_earth = self.ctx.shift(v.x, et, self.ctx.propagator.center, "Earth")
         x_actual = self.ctx.shift(sample.x_actual, et, self.ctx.propagator.center, "Earth") if sample else None
         try:
@@ -287,9 +286,10 @@ class Runner:
         for rec in residuals:
             for r in self.recorders:
                 r.residual(rec["site"], rec)
-        if sample is not None and residuals and self.ctx.scenario.mission.estimator.extended:
-            shift = sample.recenter()  # an extended filter: the nominal follows the estimate
-            v.x = v.x + np.array(shift["shift_km"] + shift["shift_km_s"])
+        if residuals and self.ctx.scenario.mission.estimator.extended:
+            shift = self.ctx.strategy.recenter()  # an extended filter: the nominal follows the estimate
+            if shift:
+                v.x = v.x + np.array(shift["shift_km"] + shift["shift_km_s"])
         if records:
             for r in self.recorders:
                 r.covariance(v.name, nav.record(et))
@@ -300,7 +300,7 @@ class Runner:
             before = None if v.x is None else v.x.copy()
             if node.et is not None and node.kind != "initial":
                 v.et = node.et
-            actual = self.ctx.nav.actual if self.ctx.nav is not None else None
+            actual = self.ctx.strategy.nav.actual if self.ctx.strategy.nav is not None else None
             if actual is not None:
                 actual.event = node
             if node.name in self.skip:  # reported as skipped, with the reason; the run goes on
@@ -315,8 +315,7 @@ class Runner:
             node.executed = True
             self.graph.pin(node.name, node.et if node.et is not None else v.et)  # offsets count from here
             record = {"name": node.name, "kind": node.kind, "et": v.et, "utc": et_to_iso(v.et), **data}
-            if self.ctx.sample is not None:  # simulate: actual, estimated and error, each labelled
-                record = label_record(self.ctx, record)
+            record = self.ctx.strategy.label(self.ctx, record)  # simulate: actual, estimated, error
             self._emit_event(record)
             changed = before is None or not np.array_equal(before, v.x)
             if changed and before is not None:
@@ -342,7 +341,7 @@ class Runner:
 
     def _finish(self) -> None:
         v = self.ctx.vehicle
-        nav = self.ctx.nav
+        nav = self.ctx.strategy.nav
         if nav is not None:
             self.result.navigation = {
                 "estimator": self.ctx.scenario.mission.estimator.plugin, "parameters": list(nav.layout.names[6:]),
@@ -354,9 +353,10 @@ class Runner:
                 self.result.navigation["actual"] = {  # the final statistics, assumed and actual
                     "et": v.et, "utc": et_to_iso(v.et), "assumed": nav.state_sigmas(),
                     "actual": nav.actual.sigmas()}
-        if self.ctx.sample is not None and v.x is not None and self.ctx.sample.x_actual is not None:
-            self.result.simulation = simulation_summary(self.ctx, v)
-            self._flag_divergence(self.result.simulation.get("divergence"))
+        if v.x is not None:
+            self.result.simulation = self.ctx.strategy.summary(self.ctx, v)
+            if self.result.simulation is not None:
+                self._flag_divergence(self.result.simulation.get("divergence"))
         if v.x is not None:
             self.result.final = {
                 "vehicle": v.name, "et": v.et, "utc": et_to_iso(v.et), "center": self.ctx.output_center,
@@ -365,7 +365,6 @@ class Runner:
                 "mass_kg": v.mass,
                 "elements": vehicle_elements(self.ctx, v),
             }
-            if self.ctx.sample is not None:
-                self.result.final = label_final(self.ctx, self.result.final)
+            self.result.final = self.ctx.strategy.label_final(self.ctx, self.result.final)
         for r in self.recorders:
             r.finish(self.result)

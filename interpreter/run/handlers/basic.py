@@ -81,14 +81,8 @@ def handle_initial(ctx: RunContext, node: Node) -> dict[str, Any]:
     out: dict[str, Any] = {"mass_kg": v.mass, "elements": vehicle_elements(ctx, v)}
     if solved is not None:
         out.update(solved.record)
-    if ctx.nav is not None and e.covariance is not None:
-        ctx.nav.start(np.array(e.covariance.matrix()))
-        ctx.nav.skip_before(v.et)
-        out["covariance"] = ctx.nav.state_sigmas()
-        if ctx.nav.actual is not None and ctx.nav.actual.started:
-            out["covariance"]["actual"] = ctx.nav.actual.sigmas()
-        if ctx.sample is not None:
-            out["actual"] = ctx.sample.start(v.et, v.x, np.array(e.covariance.matrix()))
+    if e.covariance is not None:
+        out.update(ctx.strategy.start(v.et, v.x, np.array(e.covariance.matrix())))
     return out
 
 
@@ -227,22 +221,23 @@ def handle_predict(ctx: RunContext, node: Node) -> dict[str, Any]:
     out["bplane"] = record
     if record is None:
         out["note"] = f"the motion relative to {body} is not hyperbolic: no B-plane"
-    if ctx.nav is not None and ctx.nav.started:
+    nav = ctx.strategy.covariance()
+    if nav is not None:
         v = ctx.vehicle
-        pk_a, pc_a, thetas = ctx.nav.predicted_full(phi, v.et, v.x, et)
+        pk_a, pc_a, thetas = nav.predicted_full(phi, v.et, v.x, et)
         pk, pc = pk_a[:6, :6], pc_a[:6, :6]
-        out["covariance"] = {**ctx.nav.state_sigmas(pk), "control": ctx.nav.state_sigmas(pc)}
-        actual = ctx.nav.actual if ctx.nav.actual is not None and ctx.nav.actual.started else None
+        out["covariance"] = {**nav.state_sigmas(pk), "control": nav.state_sigmas(pc)}
+        actual = nav.actual if nav.actual is not None and nav.actual.started else None
         if actual is not None:  # STEAP §8.2.2: a prediction propagates the actual moments too
-            p_actual, mean = ctx.nav.predicted_actual(phi, v.et, v.x, et, thetas)
+            p_actual, mean = nav.predicted_actual(phi, v.et, v.x, et, thetas)
             out["covariance"]["actual"] = actual.sigmas(p_actual, mean)
         if record is not None:  # the B-plane of the state relative to the body (its ephemeris may be uncertain)
             center = ctx.propagator.center
-            pk_rel, pc_rel = (ctx.nav.relative(p, body, center, et) for p in (pk_a, pc_a))
+            pk_rel, pc_rel = (nav.relative(p, body, center, et) for p in (pk_a, pc_a))
             record.update(bplane_sigmas(ctx, body, et, x, e.pole, pk_rel))
             record["control"] = bplane_sigmas(ctx, body, et, x, e.pole, pc_rel)
             if actual is not None:
-                p_rel, mean_rel = ctx.nav.predicted_actual(phi, v.et, v.x, et, thetas, (body, center))
+                p_rel, mean_rel = nav.predicted_actual(phi, v.et, v.x, et, thetas, (body, center))
                 record["actual"] = actual_bplane(ctx, body, et, x, e.pole, p_rel, mean_rel)
     return out
 
@@ -263,7 +258,8 @@ def handle_eigen(ctx: RunContext, node: Node) -> dict[str, Any]:
     """Eigenvector event (STEAP §5.6, JACOBI/HYELS): principal axes and the k-sigma ellipsoids of the
     position and velocity knowledge (and, under `control`, of the control covariance)."""
     e: EigenEvent = node.event  # type: ignore[assignment]
-    if ctx.nav is None or not ctx.nav.started:
+    nav = ctx.strategy.covariance()
+    if nav is None:
         raise Failure(f"eigen '{e.name}' needs covariance mode and an initial covariance", ctx.vehicle.et, e.name)
 
     def ellipsoids(p: np.ndarray) -> dict[str, Any]:
@@ -272,17 +268,17 @@ def handle_eigen(ctx: RunContext, node: Node) -> dict[str, Any]:
                             "axes_icrf": np.asarray(ell.axes).T.tolist()}
                 for name, ell in (("position_km", pos), ("velocity_km_s", vel))}
 
-    out = {"sigma_level": e.sigma, "knowledge": ellipsoids(ctx.nav.knowledge()[:6, :6]),
-           "control": ellipsoids(np.asarray(ctx.nav.p_control)[:6, :6])}
-    if ctx.nav.actual is not None and ctx.nav.actual.started:  # STEAP §8.2.2: of the actual moments too
-        out["actual"] = {**ellipsoids(ctx.nav.actual.moment()[:6, :6]), **ctx.nav.actual.sigmas()}
+    out = {"sigma_level": e.sigma, "knowledge": ellipsoids(nav.knowledge()[:6, :6]),
+           "control": ellipsoids(np.asarray(nav.p_control)[:6, :6])}
+    if nav.actual is not None and nav.actual.started:  # STEAP §8.2.2: of the actual moments too
+        out["actual"] = {**ellipsoids(nav.actual.moment()[:6, :6]), **nav.actual.sigmas()}
     return out
 
 
 def handle_quasi_linear(ctx: RunContext, node: Node) -> dict[str, Any]:
     """SIMUL's quasi-linear event (6.14): the most recent nominal re-centred on the estimate."""
     v = ctx.vehicle
-    out = ctx.sample.recenter() if ctx.sample is not None else {}
+    out = ctx.strategy.recenter()
     if out:
         v.x = v.x + np.array(out["shift_km"] + out["shift_km_s"])
     return out
@@ -290,10 +286,5 @@ def handle_quasi_linear(ctx: RunContext, node: Node) -> dict[str, Any]:
 
 def handle_terminate(ctx: RunContext, node: Node) -> dict[str, Any]:
     out: dict[str, Any] = {"elements": vehicle_elements(ctx, ctx.vehicle)}
-    if ctx.nav is not None and ctx.nav.started:
-        out["covariance"] = ctx.nav.state_sigmas()
-        if ctx.nav.actual is not None and ctx.nav.actual.started:
-            out["covariance"]["actual"] = ctx.nav.actual.sigmas()
-    if ctx.sample is not None and ctx.sample.x_actual is not None:
-        out["simulation"] = ctx.sample.deviations(ctx.vehicle.x)
+    out.update(ctx.strategy.report(ctx.vehicle.x))
     return out

@@ -57,10 +57,7 @@ def apply_impulse(ctx: RunContext, dv: np.ndarray, *, isp: float | None = None, 
     out: dict[str, Any] = {"dv_km_s": [float(c) for c in dv], "dv_m_s": float(np.linalg.norm(dv) * 1e3)}
     if engine is not None and v.mass is not None:
         out["burn_s"] = float(engine.burn_time(v.mass, float(np.linalg.norm(dv))))
-    if ctx.sample is not None and ctx.sample.x_actual is not None:  # the actual world: with execution errors
-        out.update(ctx.sample.impulse(dv, None))
-    elif ctx.nav is not None and ctx.nav.actual is not None:  # their statistics (generalized covariance)
-        ctx.nav.actual.impulse(dv)
+    out.update(ctx.strategy.impulse(dv))  # the actual impulse with execution errors, or their statistics
     v.x = v.x.copy()
     v.x[3:] += dv
     if v.mass is not None:

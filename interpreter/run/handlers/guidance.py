@@ -77,14 +77,14 @@ class LawRequest:
     """What the run offers a guidance law at its midcourse (stdlib/guidance_laws: `Request`)."""
 
     def __init__(self, ctx: RunContext, e: MidcourseEvent, x: np.ndarray, policy: guidance.LinearPolicy | None):
-        v, sample = ctx.vehicle, ctx.sample
+        v, mode = ctx.vehicle, ctx.strategy
         self.ctx, self.e, self._policy = ctx, e, policy
         self.params, self.target, self.event, self.vehicle = e.law, e.target, e.name, v.name
         self.et, self.x, self.compute_only = v.et, x, e.compute_only
-        self.x_actual = v.x if sample is None else sample.x_actual
-        self.rng = None if sample is None else sample.rng
+        self.x_actual = mode.actual_state(v.x)
+        self.rng = mode.rng
         self.propagator = ctx.propagator
-        self.actual_propagator = ctx.propagator if sample is None else sample.actual_propagator
+        self.actual_propagator = mode.actual_propagator(ctx.propagator)
         self.memory = ctx.law_state
         self.max_duration = ctx.scenario.mission.max_duration
 
@@ -112,8 +112,7 @@ class LawRequest:
         return self._policy
 
     def estimated_deviation(self) -> np.ndarray | None:
-        sample = self.ctx.sample
-        return None if sample is None else sample.reference_deviations(self.ctx.vehicle.x)[1]
+        return self.ctx.strategy.estimated_deviation(self.ctx.vehicle.x)
 
     def initial(self) -> tuple[str, float, np.ndarray, np.ndarray | None]:
         """The latest initial state of the vehicle before the midcourse (its injection)."""
@@ -184,12 +183,12 @@ def _arrival(ctx: RunContext, e: MidcourseEvent, kind: str, x: np.ndarray, stm: 
 
 def handle_midcourse(ctx: RunContext, node: Node) -> dict[str, Any]:
     e: MidcourseEvent = node.event  # type: ignore[assignment]
-    v, nav, sample = ctx.vehicle, ctx.nav, ctx.sample
+    v, mode = ctx.vehicle, ctx.strategy
     name = e.law.plugin
     spec = catalog.spec("law", name)
-    x_law = v.x if sample is None else v.x + sample.dx_hat[:6]  # the estimate in SIMUL
+    x_law = mode.estimate(v.x)  # the filter's estimate in SIMUL, else the nominal
     kind = spec.equivalent
-    policy = linear_policy(ctx, e, kind, v.x) if (spec.linear or nav is not None) else None
+    policy = linear_policy(ctx, e, kind, v.x) if (spec.linear or mode.linearized) else None
     sol = solve_law(ctx, e, x_law, policy)
     out: dict[str, Any] = {"law": name}
     if sol.converged is not None:
@@ -218,18 +217,16 @@ def handle_midcourse(ctx: RunContext, node: Node) -> dict[str, Any]:
     dv, policy_note = _policies(ctx, e, dv, x_law)
     if policy_note:
         out["policy"] = policy_note
-    if nav is not None and nav.started and policy is not None:
+    if mode.covariance() is not None and policy is not None:
         out.update(_covariance(ctx, e, policy, dv if not spec.linear else dv_bias))
     if e.compute_only or (policy_note and policy_note.startswith("skipped")):
         out.update(dv_km_s=[float(c) for c in dv], dv_m_s=float(np.linalg.norm(dv) * 1e3), executed=False)
         return out
     if e.execute is not None:
         return {**out, **_later(ctx, node, e, dv)}
-    if sample is not None:
-        out.update(_simulate(ctx, e, policy, dv))
+    out.update(mode.midcourse(policy, v.x, dv, execution_model(e.execution)))
     out.update(apply_impulse(ctx, dv, isp=engine_isp(sc, e.engine), engine=engine_model(sc, e.engine)))
-    if sample is not None:  # (7.6)-(7.7): the nominal re-targeted to the estimate, δX̂ = 0
-        v.x = v.x + sample.retargeted()
+    v.x = mode.retarget(v.x)  # (7.6)-(7.7): in SIMUL the nominal re-targeted to the estimate, δX̂ = 0
     out["elements"] = vehicle_elements(ctx, v)
     return out
 
@@ -239,11 +236,11 @@ def _aimpoint(ctx: RunContext, e: MidcourseEvent, policy: guidance.LinearPolicy,
     """BIAIM (STEAP (7.62)-(7.78)): the bias ΔV Ψ dμ that moves the aimpoint μ* (the nominal's) to
     the nearest point (A~ = I) whose probability of impact is P_I, or, for `unbiased`, the ΔV that
     removes the bias imparted before. The nominal takes the bias (ΔV_UP, (7.17))."""
-    nav, v, t = ctx.nav, ctx.vehicle, e.target
-    if nav is None:  # like a measurement schedule, a statistical feature nominal mode leaves out
+    nav, v, t = ctx.strategy.covariance(), ctx.vehicle, e.target
+    if not ctx.strategy.linearized:  # like a measurement schedule, a statistical feature nominal mode leaves out
         return np.zeros(3), {"kind": e.aimpoint.kind, "computed": False,
                              "reason": "nominal mode: the aimpoint needs the covariance"}
-    if not nav.started:
+    if nav is None:
         raise Failure(f"midcourse '{e.name}': a biased aimpoint needs the knowledge covariance (an initial "
                       "covariance)", v.et, e.name)
     _, rel = _arrival(ctx, e, kind, v.x)
@@ -306,7 +303,7 @@ def _predicted_miss(ctx: RunContext, e: MidcourseEvent, x: np.ndarray) -> float:
 
 def _covariance(ctx: RunContext, e: MidcourseEvent, policy: guidance.LinearPolicy, dv_update: np.ndarray) -> dict:
     """ERRAN's guidance statistics and the P_K/P_C update (GUIDM)."""
-    nav = ctx.nav
+    nav = ctx.strategy.covariance()
     p_k, p_c = nav.knowledge(), np.asarray(nav.p_control)
     g = guidance.erran_guidance(policy, p_k[:6, :6], p_c[:6, :6], execution_model(e.execution), dv_update)
     q_a = np.zeros_like(p_k)
@@ -327,23 +324,6 @@ def _spread(w: np.ndarray, names: tuple[str, ...]) -> dict[str, Any]:
         ell = reports.ellipse(w[:2, :2])
         out["ellipse"] = {"smaa": float(ell.smaa), "smia": float(ell.smia), "theta_deg": float(ell.theta_deg)}
     return out
-
-
-def _simulate(ctx: RunContext, e: MidcourseEvent, policy: guidance.LinearPolicy | None, dv: np.ndarray) -> dict:
-    """SIMUL's guidance quantities (7.51)-(7.61) to first order about the nominal (the policy's η)."""
-    sample, v = ctx.sample, ctx.vehicle
-    if policy is None:
-        return {}
-    dx_actual, dx_estimate = sample.reference_deviations(v.x)
-    ddv_model = sample.actual_execution() or execution_model(e.execution)
-    ddv = sample_execution_errors(dv, ddv_model, sample.rng) if ddv_model is not None and np.any(dv) else np.zeros(3)
-    sg = guidance.simul_guidance(policy, dx_actual, dx_estimate, ddv)
-    sample.pending_ddv = ddv  # the same execution error is applied to the actual impulse
-    names = guidance.QUANTITIES[policy.name]
-    return {"dv_perfect_m_s": float(np.linalg.norm(sg.dv_perfect) * 1e3),
-            "dv_nav_error_m_s": float(np.linalg.norm(sg.dv_nav_error) * 1e3),
-            "target_errors": {grp: {n: float(val) for n, val in zip(names, vec, strict=True)}
-                              for grp, vec in (("nav", sg.eps_nav), ("ex", sg.eps_ex), ("tot", sg.eps_tot))}}
 
 
 def _later(ctx: RunContext, node: Node, e: MidcourseEvent, dv: np.ndarray) -> dict[str, Any]:

@@ -90,7 +90,9 @@ def final_errors(s, n: int) -> np.ndarray:
     out = []
     for seed in range(n):
         result = run(s, "simulate", None, [], seed=seed)
-        assert result.status == "ok", result.failure
+        # a filter whose assumed noise is half the actual is flagged diverged (its residual ratios leave
+        # their bounds): a result of the run, whose estimation errors this test still compares
+        assert result.status in ("ok", "diverged"), result.failure
         e = result.simulation["final"]["estimation_error"]
         out.append(e["r_km"] + e["v_km_s"])
     return np.array(out)

@@ -456,13 +456,28 @@ def test_factored_update_matches_exact_rational_arithmetic_where_variances_span_
     hph_exact = _mul(he, pht)
     correction = _mul(_mul(hph_exact, _inverse(j)), hph_exact)
     exact = [float(hph_exact[i][i] - correction[i][i]) for i in range(2)]  # H P+ H^T, diagonal
+    # Forward-error bounds from the conditioning, true on any IEEE-754 machine (no CPU's rounding):
+    # the factored form works on S (cond S = sqrt(cond P) = 1e4), so the variance h S S^T h^T of a row
+    # is off by at most ~2 n eps | |h| |S| | / sqrt(h P+ h^T) relative; the matrix form works on P
+    # itself, whose rounding is n eps |h|^2 |P| absolute, 1e9 times the range variance of 1e-18.
+    n, eps = 6, np.finfo(float).eps
     sq = SqrtCovariance.from_matrix(p0)
-    out = joseph_update(sq, h, r, kalman_gain(sq, h, r, Layout()))
-    numeric = np.sum((h @ out.s) ** 2, axis=1)
-    np.testing.assert_allclose(numeric, exact, rtol=1e-6)
+    rtol = [2 * n * eps * np.linalg.norm(np.abs(h[i]) @ np.abs(sq.s)) / np.sqrt(exact[i]) for i in range(2)]
+    plain_bound = n * eps * np.linalg.norm(h[0]) ** 2 * np.linalg.norm(p0, 2)
+    assert max(rtol) < 3e-3 and plain_bound > 1e8 * exact[0]
     assert exact[0] == pytest.approx(1e-18, rel=1e-3)  # the range direction is known to ~ the 1e-6 m noise
-    plain = joseph_update(p0, h, r, kalman_gain(p0, h, r, Layout()))
-    assert (h[0] @ plain @ h[0]) < 0.0  # the matrix form gets the sign of that variance wrong
+    plain = []
+    for k in range(8):  # the same measurement rows, each entry moved by at most 4 ulp (k = 0: as given)
+        hk = h if k == 0 else h * (1.0 + eps * rng.integers(-4, 5, size=h.shape))
+        out = joseph_update(sq, hk, r, kalman_gain(sq, hk, r, Layout()))
+        for i, variance in enumerate(np.sum((h @ out.s) ** 2, axis=1)):
+            assert variance == pytest.approx(exact[i], rel=rtol[i])
+        m = joseph_update(p0, hk, r, kalman_gain(p0, hk, r, Layout()))
+        plain.append(h[0] @ m @ h[0])
+        assert abs(plain[-1] - exact[0]) <= plain_bound
+    # the matrix form's range variance is set by rounding, not by the data: 4-ulp changes of H scatter it
+    # over more than 1000 times the variance itself, while the factored form holds it to rtol
+    assert max(plain) - min(plain) > 1e3 * exact[0]
 
 
 @pytest.mark.parametrize("factored", [False, True], ids=["matrix", "sqrt"])

@@ -196,7 +196,15 @@ def test_in_plane_retro_at_the_target_radius_circularises_there():
     assert np.linalg.norm(firing.x_before[:3]) == pytest.approx(r_d, rel=1e-12)
     assert firing.t < 0.0 or cartesian_to_keplerian(firing.x_before, MU).nu < 0.0  # before periapsis
     assert firing.elements.e < 1e-9 and firing.elements.a == pytest.approx(r_d, rel=1e-9)
-    assert firing.elements.i == pytest.approx(el_h.i, abs=1e-12)
+    # In the plane up to the conditioning of the corner: this dv makes cos a = -1 exactly, so rounding
+    # of size delta leaves sin a = sqrt(2 delta) and tilts the plane by dv sqrt(2 delta) / v_c. delta is
+    # a few eps times the cancellation in dv^2 = C3 + 3 mu/r - 2 h sqrt(mu/r^3); with 8 roundings each
+    # that bounds the tilt on any IEEE machine (~1.4e-7 rad; one CPU gives < 1e-12, another 6.3e-8).
+    cancellation = (c3 + 3 * MU / r_d + 2 * h * math.sqrt(MU / r_d**3)) / dv**2
+    delta = 8 * cancellation * np.finfo(float).eps
+    tilt = dv * math.sqrt(2 * delta) / math.sqrt(MU / r_d)
+    assert tilt < 2e-7  # 3.4e-6 deg: no plane change
+    assert firing.elements.i == pytest.approx(el_h.i, abs=tilt)
 
 
 def test_optimised_retro_needs_no_more_trim_than_the_fixed_strategies():

@@ -13,10 +13,13 @@ the schedules that name it, P predicted with the probe's STM between measurement
 planned before the release or after the probe's stop are not processed and are counted.
 
 In simulate mode ([S PROBS]) the probe also carries a simulation.SampleLayer of its own over its
-filter: its nominal X̃ is the released one (the bus's nominal plus the release ΔV), its estimate
-δX̂ the bus's (the state part; its own parameters' estimates start at 0) and its actual state the
+filter: its nominal X̃ is the released one (the bus state X_ref the release was computed from plus
+the release ΔV: the bus's nominal for a main probe, the bus's estimate X̃_bus + δX̂_bus for
+miniprobes, whose release is targeted from it), its estimate δX̂ = δX̂_bus − (X_ref − X̃_bus) (the
+state part, so 0 for miniprobes; its own parameters' estimates start at 0) and its actual state the
 bus's plus the release ΔV and a separation error δΔV ~ N(0, separation_sigma² I), so that
-δe = δX̂ − δX = δe_bus − [0; δΔV] at the release, of covariance P_K⁰ above. The probe flies in the
+δe = δX̂ − δX = δe_bus − [0; δΔV] at the release, of covariance P_K⁰ above, and a miniprobe's
+actual deviation from its nominal is that same −δe (P_C = P_K). The probe flies in the
 bus's actual world (the actual propagator with the drawn GMs and ephemeris, the displaced stations,
 the unmodeled accelerations and dynamic noise); the biases of its own schedules are drawn from their
 priors. Its draws come from a generator of its own, numpy.random.default_rng(SeedSequence([seed,
@@ -55,10 +58,11 @@ def release_covariance(ctx: RunContext, separation_sigma: float | None,
 
 
 def navigate(ctx: RunContext, vehicle: str, arc: Arc, body: str, p_k: np.ndarray, p_c: np.ndarray,
-             separation_sigma: float | None = None) -> dict[str, Any]:
+             separation_sigma: float | None = None, *, reference: np.ndarray | None = None) -> dict[str, Any]:
     """Carry the probe's covariance along `arc` (release to stop) through its scheduled measurements,
     writing /covariance/<vehicle> and /measurement/<site> (in simulate mode also the probe's sample
-    and /residual/<site>); the stop record's `covariance` (and `simulation`)."""
+    and /residual/<site>); the stop record's `covariance` (and `simulation`). `reference`: the bus
+    state the release was computed from (module docstring; default the bus's nominal)."""
     try:
         layer = CovarianceLayer(ctx.scenario, ctx.graph, ctx.env, ctx.make_propagator,
                                 probe_schedules(ctx.scenario, vehicle))
@@ -67,7 +71,7 @@ def navigate(ctx: RunContext, vehicle: str, arc: Arc, body: str, p_k: np.ndarray
     layer.start(p_k)
     layer.p_control[:6, :6] = p_c
     sample, ddv = (None, None) if ctx.sample is None else release_sample(ctx, vehicle, layer, arc,
-                                                                         separation_sigma)
+                                                                         separation_sigma, reference)
     first = layer.next
     layer.skip_before(arc.t0)
     before = layer.next - first
@@ -147,18 +151,21 @@ def probe_generator(seed: int, index: int, vehicle: str) -> np.random.Generator:
 
 
 def release_sample(ctx: RunContext, vehicle: str, layer: CovarianceLayer, arc: Arc,
-                   separation_sigma: float | None) -> tuple[SampleLayer, np.ndarray]:
-    """[S PROBS] The probe's sample at release (module docstring): X = X_bus + (X̃ − X̃_bus) + [0; δΔV],
-    δX̂ = δX̂_bus (state part); the separation error δΔV is drawn first, then the probe's own
+                   separation_sigma: float | None, reference: np.ndarray | None = None,
+                   ) -> tuple[SampleLayer, np.ndarray]:
+    """[S PROBS] The probe's sample at release (module docstring): X = X_bus + (X̃ − X_ref) + [0; δΔV],
+    δX̂ = δX̂_bus − (X_ref − X̃_bus) (state part), X_ref the bus state the release was computed from
+    (default the nominal X̃_bus); the separation error δΔV is drawn first, then the probe's own
     parameters. Returns the sample and δΔV."""
     bus, v = ctx.sample, ctx.vehicle
+    ref = v.x if reference is None else np.asarray(reference, dtype=float)
     rng = probe_generator(ctx.seed, ctx.sample_index, vehicle)
     sample = SampleLayer(layer, rng, bus.actual_propagator, bus.world, actual_env=bus.actual_env,
                          world_env=bus.world_env)
     ddv = rng.normal(0.0, separation_sigma, 3) if separation_sigma else np.zeros(3)
-    sample.x_actual = bus.x_actual + (arc.state(arc.t0) - v.x) + np.concatenate([np.zeros(3), ddv])
+    sample.x_actual = bus.x_actual + (arc.state(arc.t0) - ref) + np.concatenate([np.zeros(3), ddv])
     sample.dx_hat = np.zeros(layer.layout.estimated.stop)
-    sample.dx_hat[:6] = bus.dx_hat[:6]
+    sample.dx_hat[:6] = bus.dx_hat[:6] - (ref - v.x)
     sample.draw_parameters(shared=bus.parameters)  # no propagator is rebuilt: the GMs are the bus's
     return sample, ddv
 

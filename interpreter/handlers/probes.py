@@ -6,7 +6,10 @@ is untouched. Three miniprobes are released by the spinning bus (ΔV = ω × ℓ
 release controls (roll angle, tangential speed, spin axis) found by minimum-miss targeting of
 their entry sites (GAUSLS), each then propagated to entry with its own stream. In covariance
 and simulate modes each probe's covariance (and in simulate mode its actual state and estimate)
-is carried along its flight with its own schedules (interpreter/probe_navigation.py).
+is carried along its flight with its own schedules (interpreter/probe_navigation.py). In a sample
+the miniprobes are targeted from the bus's estimate X̃ + δX̂ (STEAP PROBS), which is what
+covariance mode's P_C = P_K of a miniprobe assumes; each probe's nominal is that estimate plus
+its release ΔV.
 """
 
 from __future__ import annotations
@@ -56,10 +59,11 @@ def _stop_spec(ctx: RunContext, e: ProbeReleaseEvent, body: str) -> tuple[EventS
 
 def _fly(ctx: RunContext, name: str, mass: float, x0: np.ndarray, spec: EventSpec | None, t_stop: float,
          body: str, covariance: tuple[np.ndarray, np.ndarray] | None = None,
-         separation_sigma: float | None = None) -> dict[str, Any]:
+         separation_sigma: float | None = None, reference: np.ndarray | None = None) -> dict[str, Any]:
     """Propagate a released probe to its stop, emitting its states; its stop record. With the
     probe's (P_K, P_C) at release (covariance and simulate modes), its navigation to the stop
-    (interpreter/probe_navigation.py) is in the record's `covariance` (and `simulation`)."""
+    (interpreter/probe_navigation.py) is in the record's `covariance` (and `simulation`);
+    `reference` is the bus state the release was computed from (default the bus's nominal)."""
     v = ctx.vehicle
     arc = ctx.propagator.propagate(v.et, x0, t_stop, events=[spec] if spec is not None else [])
     step = ctx.scenario.output.state_step
@@ -82,7 +86,8 @@ def _fly(ctx: RunContext, name: str, mass: float, x0: np.ndarray, spec: EventSpe
                     "dec_deg": math.degrees(math.asin(site[2] / r)),
                     "ra_deg": math.degrees(math.atan2(site[1], site[0]))}
     if covariance is not None:
-        out.update(probe_navigation.navigate(ctx, name, arc, body, *covariance, separation_sigma))
+        out.update(probe_navigation.navigate(ctx, name, arc, body, *covariance, separation_sigma,
+                                             reference=reference))
     return out
 
 
@@ -106,8 +111,11 @@ def _minis(ctx: RunContext, e: ProbeReleaseEvent, name: str, mass: float, body: 
         raise Failure("a miniprobe release needs three entry `sites`", v.et, e.name)
     prop = ctx.propagator
     r_entry = e.entry_radius or ctx.env.radius(body)
+    navigated = probe_navigation.navigates(ctx)
+    # STEAP PROBS: a sample re-targets the release from its estimate (P_C = P_K in covariance mode)
+    x_from = v.x + ctx.sample.dx_hat[:6] if navigated and ctx.sample is not None else v.x
     problem = MiniprobeProblem(
-        prop, v.et, v.x, body, [tuple(s) for s in e.sites], r_entry,
+        prop, v.et, x_from, body, [tuple(s) for s in e.sites], r_entry,
         site_frame=frames.body_equatorial(body, v.et) if body in frames.IAU_ROTATION else np.eye(3),
         mu=ctx.env.gm(body), pole=bplane.ecliptic_pole_icrf(),
         body_state=lambda b, t: np.zeros(6) if b == prop.center else ctx.env.state(b, prop.center, t))
@@ -120,12 +128,12 @@ def _minis(ctx: RunContext, e: ProbeReleaseEvent, name: str, mass: float, body: 
     phi, v_t, ra, dec = found.controls
     spec = EventSpec("impact", body, terminal=True, value=r_entry)
     probes = []
-    cov = probe_navigation.release_covariance(ctx, e.separation_sigma, True) \
-        if probe_navigation.navigates(ctx) else None
+    cov = probe_navigation.release_covariance(ctx, e.separation_sigma, True) if navigated else None
     for k, dv in enumerate(found.dv):
         label = f"{name}_{k + 1}"
-        stop = _fly(ctx, label, mass, v.x + np.concatenate([np.zeros(3), dv]), spec, problem.t_max, body, cov,
-                    e.separation_sigma)
+        x0 = x_from + np.concatenate([np.zeros(3), dv])
+        stop = _fly(ctx, label, mass, x0, spec, problem.t_max, body, cov, e.separation_sigma,
+                    reference=x_from)
         want = e.sites[found.pairing[k]]
         probes.append({"probe": label, "dv_m_s": float(np.linalg.norm(dv) * 1e3), "b_miss_km": float(found.b_miss[k]),
                        "site_deg": [math.degrees(want[0]), math.degrees(want[1])], "stop": stop})

@@ -8,6 +8,7 @@ as the bus), the bus's own simulation (unchanged, bit for bit, by a probe and it
 from __future__ import annotations
 
 import json
+import math
 import subprocess
 import sys
 from pathlib import Path
@@ -275,7 +276,7 @@ terminate at T0 + 2 h
 
 def test_miniprobes_are_navigated_each_with_its_own_draws():
     """A hyperbolic Earth approach to an entry sphere ~8 h after the release: each miniprobe (targeted
-    from the bus's nominal) carries its sample to entry through its 3 ranges of `mini_track`."""
+    from the sample's estimate) carries its sample to entry through its 3 ranges of `mini_track`."""
     cap = Capture()
     result = simulate(checked_scenario(MINIS), 1, recorders=[cap])
     release = next(e for e in result.events if e["kind"] == "probe_release")
@@ -287,3 +288,69 @@ def test_miniprobes_are_navigated_each_with_its_own_draws():
         assert np.linalg.norm(sim["separation_error_m_s"]) > 0
     errors = [tuple(s["separation_error_m_s"]) for s in sims.values()]
     assert len(set(errors)) == 3  # three generators, one per miniprobe's name
+
+
+# The bus is tracked from three DSN stations until the release, so that its knowledge (P_K, ~0.1 km)
+# is far sharper than its dispersion about the nominal (P_C, the 2 km / 0.2 m/s injection propagated).
+RETARGETED = '''mission "minis retargeted" {
+  epoch 2026-03-01T00:00:00 UTC
+  propagator conic { center Earth }
+  mode simulate
+}
+spacecraft bus {
+  mass 500 kg
+  probe minis { mass 10 kg; kind mini }
+}
+station goldstone { lat 35.4267 deg; lon -116.89 deg; alt 1.0 km; min_elevation 5 deg }
+station madrid { lat 40.4314 deg; lon -4.2481 deg; alt 0.8 km; min_elevation 5 deg }
+station canberra { lat -35.4014 deg; lon 148.9817 deg; alt 0.7 km; min_elevation 5 deg }
+initial injection at T0 {
+  state cartesian ICRF Earth { r [100000, 0, 0] km; v [-3.0, 0.3, 0.1] km/s }
+  covariance diag(500 m, 500 m, 500 m, 0.05 m/s, 0.05 m/s, 0.05 m/s)
+}
+measure bus_track from T0 + 10 min to T0 + 4 h every 10 min {
+  range goldstone { sigma 10 m }
+  range madrid { sigma 10 m }
+  range canberra { sigma 10 m }
+  range_rate goldstone { sigma 1 mm/s }
+  range_rate madrid { sigma 1 mm/s }
+  range_rate canberra { sigma 1 mm/s }
+}
+probe_release spin at T0 + 4.5 h {
+  probe minis; body Earth; entry_radius 6478 km; spin_rate 60 deg/s; boom 2 m; separation_sigma 0.01 m/s
+  sites [[12.01, -52.63] deg, [11.21, -52.13] deg, [11.21, -53.13] deg]
+}
+terminate at T0 + 5 h
+'''
+
+
+def test_miniprobes_fly_the_control_covariance_that_covariance_mode_assumes():
+    """STEAP PROBE: a miniprobe's release is targeted from the estimate, so its control covariance is
+    its knowledge, P_C = P_K + Q. Truth: covariance mode's P of each miniprobe at its entry (linear,
+    independent of the draws). In each sample the release is targeted from the sample's estimate, so
+    the actual deviations δX = X − X̃ of the probes from their nominals (nonlinear flights) have,
+    component by component, an rms over 8 samples within the χ²(8) 99.9 % bounds of covariance
+    mode's σ (the probe matched by its site: a sample may number the probes differently). Targeted
+    from the bus's nominal (the old code) the deviation is the bus's dispersion P_C, 6-24 σ."""
+    n = 8
+    s = checked_scenario(RETARGETED)
+    cap = Capture()
+    predicted = run(s, "covariance", None, [cap], seed=SEED)
+    assert predicted.status == "ok", predicted.failure
+    sigma = {}
+    for m in next(e for e in predicted.events if e["kind"] == "probe_release")["miniprobes"]:
+        cov = m["stop"]["covariance"]
+        assert cov["control"]["sigma_r_km"] == pytest.approx(cov["sigma_r_km"], rel=1e-9)  # P_C = P_K
+        assert max(cov["sigma_r_km"]) < 0.25  # km: the knowledge, from a 0.5 km prior
+        sigma[tuple(m["site_deg"])] = np.sqrt(np.diag(cap.covariances[m["probe"]][-1]["P"])[:6])
+    normalised: dict[tuple, list[np.ndarray]] = {site: [] for site in sigma}
+    for index in range(n):
+        for m in next(e for e in simulate(s, index).events if e["kind"] == "probe_release")["miniprobes"]:
+            d, site = m["stop"]["simulation"]["actual_deviation"], tuple(m["site_deg"])
+            normalised[site].append(np.array(d["r_km"] + d["v_km_s"]) / sigma[site])
+    lo, hi = (math.sqrt(statistics.chi2_ppf(q, n) / n) for q in (0.0005, 0.9995))
+    for site, values in normalised.items():
+        assert len(values) == n
+        ratios = np.sqrt(np.mean(np.square(values), axis=0))  # rms of δX_j / σ_j, zero mean
+        print(f"site {site}: rms δX/σ_cov {np.array2string(ratios, precision=2)} in [{lo:.2f}, {hi:.2f}]")
+        assert np.all((lo <= ratios) & (ratios <= hi)), (site, ratios)

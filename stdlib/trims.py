@@ -181,7 +181,9 @@ def sun_dv_normalised(v_r1: float, v_t1: float, n: float, omega1: float,
 def optimal_omega1(v_t1: float, n: float, sigma: float) -> float:
     """Eq. (12)-(13): d(sqrt A + sqrt B/sqrt n)/d w1 = 0 on [0, sigma], i.e. sin w2/sin w1 =
     n sqrt(B)/(sqrt(A)/v_T1) (the digest's sign, with w1 + w2 = sigma); unique (Sun). A root
-    bracketed between the ends, where the slope has opposite signs."""
+    bracketed between the ends, where the slope has opposite signs, kept only if it is cheaper than
+    both ends: from a circle of radius r_d (n = 1, v_T1 = 1) sqrt A + sqrt B = 2 sin(w1/2) + 2 sin(w2/2)
+    is concave, the root its maximum, and the optimum the one-impulse plane change at an end."""
     if sigma == 0.0:
         return 0.0
     rho1, rho2 = math.sqrt(2.0 * n / (n + 1.0)), math.sqrt(2.0 / (n + 1.0))
@@ -193,9 +195,10 @@ def optimal_omega1(v_t1: float, n: float, sigma: float) -> float:
 
     lo, hi = (0.0, sigma) if sigma > 0.0 else (sigma, 0.0)
     f_lo, f_hi = slope(lo), slope(hi)
-    if f_lo * f_hi > 0.0:
-        return lo if abs(f_lo) < abs(f_hi) else hi
-    return brentq(slope, lo, hi, xtol=1e-15, rtol=1e-15)
+    candidates = [lo, hi]
+    if f_lo * f_hi <= 0.0:
+        candidates.append(brentq(slope, lo, hi, xtol=1e-15, rtol=1e-15))
+    return min(candidates, key=lambda w1: sun_dv_normalised(0.0, v_t1, n, w1, sigma)[0])
 
 
 @dataclass(frozen=True)

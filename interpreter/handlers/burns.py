@@ -30,7 +30,7 @@ class ScheduledBurn(EventBase):
     propellant: float | None = Field(None, description="A solid motor's whole propellant (kg).")
     jettison: float = Field(0.0, description="Mass dropped after the burn (kg).")
     attitude: str = Field("", description="How the direction was chosen.")
-    recipe: Literal["fixed", "apsis", "plane", "circularize", "circular_in_plane"] = Field(
+    recipe: Literal["fixed", "apsis", "plane", "circularize", "circular_in_plane", "sun"] = Field(
         "fixed", description="fixed: `dv` as planned; else computed from the state the burn meets.")
     body: str | None = Field(None, description="The body of a closed-loop burn.")
     radius: float | None = Field(None, description="The desired radius of a closed-loop burn (km).")
@@ -135,6 +135,11 @@ def closed_loop_dv(ctx: RunContext, e: ScheduledBurn) -> np.ndarray:
             h = np.cross(r, v_plus)
             options.append((abs(math.acos(np.clip(h[2] / np.linalg.norm(h), -1, 1)) - e.inclination), v_plus - vel))
         dv = min(options, key=lambda o: o[0])[1]
+    elif e.recipe == "sun":  # Sun's first impulse from the state met (raeb-maestro §1.7 steps 1-9)
+        try:
+            dv = trims.sun_transfer(mu, x, e.radius, e.inclination).dv1_vec
+        except ValueError as err:
+            raise Failure(f"burn '{e.name}': {err}", v.et, e.name) from None
     elif e.recipe == "circularize":
         h = np.cross(r, vel)
         dv = math.sqrt(mu / rn) * np.cross(h / np.linalg.norm(h), r / rn) - vel

@@ -17,9 +17,9 @@ from typing import Any
 
 import numpy as np
 
-from mis.interpreter.context import Failure, RunContext, body_frame_state, vehicle_elements
+from mis.interpreter.context import Failure, RunContext, body_frame_state
 from mis.interpreter.graph import Node
-from mis.interpreter.handlers.burns import apply_impulse, engine_isp, schedule_burn, solid_dv
+from mis.interpreter.handlers.burns import engine_isp, schedule_burn, solid_dv
 from mis.interpreter.model.scenario import InsertionEvent, OrbitTarget, TrimEvent
 from mis.stdlib import conics, frames, insertion, trims
 from mis.stdlib.kepler import kepler_step
@@ -154,26 +154,29 @@ def handle_trim(ctx: RunContext, node: Node) -> dict[str, Any]:
         for label, t, recipe in plan:
             schedule_burn(ctx, node, label, t, np.zeros(3), recipe=recipe, attitude=recipe, **common)
         out["burns"] = [{"name": f"{node.name}_{label}", "utc": et_to_iso(t), "recipe": r} for label, t, r in plan]
-    elif e.method == "sun":
-        sun = trims.sun_transfer(mu, x, r_d, i_d)
-        out.update(_fire_now(ctx, rot.T @ sun.dv1_vec, isp))
-        schedule_burn(ctx, node, "arrive", v.et + sun.tof, np.zeros(3), recipe="circular_in_plane", **common)
-        out["sun"] = {"dv1_m_s": sun.dv1 * 1e3, "dv2_m_s": sun.dv2 * 1e3, "tof_s": sun.tof}
-    else:  # targeted in the propagator's force model, about the body
+    elif e.method == "sun":  # §1.7 step 11: the departure point searched over the whole orbit
+        try:
+            sun = trims.sun_transfer_best(mu, x, r_d, i_d)
+        except ValueError as err:
+            raise Failure(f"trim '{e.name}': {err}", v.et, e.name) from None
+        t1 = v.et + sun.dt_depart
+        schedule_burn(ctx, node, "depart", t1, rot.T @ sun.dv1_vec, recipe="sun", attitude="sun", **common)
+        schedule_burn(ctx, node, "arrive", t1 + sun.tof, np.zeros(3), recipe="circular_in_plane", **common)
+        out["sun"] = {"dv1_m_s": sun.dv1 * 1e3, "dv2_m_s": sun.dv2 * 1e3, "tof_s": sun.tof,
+                      "depart_utc": et_to_iso(t1), "depart_after_s": sun.dt_depart}
+    else:  # targeted in the propagator's force model, about the body, from Sun's best departure point
         prop = ctx.propagator_about(body)
         rel = ctx.shift(v.x, v.et, ctx.propagator.center, body)
-        res = trims.targeted_circular_trim(prop, v.et, rel, r_d, i_d, mu=mu, pole=frames.pole(body, v.et))
+        try:
+            res = trims.targeted_circular_trim(prop, v.et, rel, r_d, i_d, mu=mu, pole=frames.pole(body, v.et),
+                                               depart="best")
+        except ValueError as err:
+            raise Failure(f"trim '{e.name}': {err}", v.et, e.name) from None
         if not res.result.converged:
             raise Failure(f"trim '{e.name}' targeting did not converge: {res.result.reason}", v.et, e.name)
         schedule_burn(ctx, node, "depart", res.t1, res.dv1, attitude="targeted", isp=isp)
         schedule_burn(ctx, node, "arrive", res.t2, res.dv2, attitude="targeted", isp=isp)
         out["targeted"] = {"dv_m_s": res.total * 1e3, "depart_utc": et_to_iso(res.t1), "arrive_utc": et_to_iso(res.t2)}
-    return out
-
-
-def _fire_now(ctx: RunContext, dv: np.ndarray, isp: float | None) -> dict[str, Any]:
-    out = apply_impulse(ctx, dv, isp=isp)
-    out["elements"] = vehicle_elements(ctx, ctx.vehicle)
     return out
 
 

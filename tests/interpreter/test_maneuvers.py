@@ -178,3 +178,55 @@ terminate after loi + 1 h
     fire = next(e for e in result.events if e["name"] == "loi_execute")
     assert loi["fired_late_s"] == pytest.approx(120.0, abs=5.0) and loi["delay_s"] == 0.0
     assert fire["et"] == loi["et"] and fire["dv_m_s"] == pytest.approx(700.0)
+
+
+def _tilted_circle_text(method: str) -> str:
+    """A circular lunar orbit at the trim's radius, 3 deg above the trim's inclination, with the
+    vehicle 50 deg past the node when the trim is decided (the state given in ICRF)."""
+    from mis.stdlib.conics import Elements, keplerian_to_cartesian
+    from mis.stdlib.frames import body_equatorial
+    from mis.stdlib.timescales import to_et
+
+    rot = body_equatorial("Moon", to_et("2026-03-01T00:00:00"))
+    el = Elements(2838.0, 0.0, math.radians(119.5), math.radians(30.0), 0.0, math.radians(50.0))
+    x = keplerian_to_cartesian(el, 4902.800076)
+    r, v = (", ".join(repr(float(c)) for c in rot.T @ part) for part in (x[:3], x[3:]))
+    return f'''mission "plane change" {{
+  epoch 2026-03-01T00:00:00 UTC
+  propagator conic {{ center Moon }}
+  center Moon
+}}
+spacecraft sc {{ mass 300 kg; engine main {{ isp 300 s }} }}
+initial orbit at T0 {{ state cartesian ICRF Moon {{ r [{r}] km; v [{v}] km/s }} }}
+trim tilt at T0 + 1 min {{
+  orbit circular {{ center Moon; radius 2838 km; inclination 116.5 deg }}
+  method {method}
+  engine main
+}}
+terminate at T0 + 12 h
+'''
+
+
+@pytest.mark.parametrize("method", ["sun", "targeted"])
+def test_a_plane_change_of_a_circle_costs_2_v_sin_half_angle_at_the_node(method):
+    """MAESTRO §1.7 step 11: Sun's transfer departs from the best point of the orbit. From a circle
+    of the desired radius that is a node, and the cost the closed form of a plane change there,
+    2 v sin(theta/2) with v = sqrt(mu/r_d) and theta the angle between the initial and final orbit
+    normals (22.94 m/s per degree, raeb-maestro §2.7), measured from the recorded states. Fired at
+    the trim's own epoch (50 deg from the node) it cost 108.4 m/s (36 m/s per degree)."""
+    result, rec = run_text(_tilted_circle_text(method))
+    assert result.status == "ok", result.failure
+    burns = [e for e in result.events if e.get("parent") == "tilt"]
+    assert [b["name"] for b in burns] == ["tilt_depart", "tilt_arrive"]
+    trim = next(e for e in result.events if e["name"] == "tilt")
+    assert burns[0]["et"] > trim["et"] + 600.0  # it waited for the node
+    (_, x0), (_, x1) = rec.by_vehicle["sc"][0], rec.by_vehicle["sc"][-1]
+    h0, h1 = np.cross(x0[:3], x0[3:]), np.cross(x1[:3], x1[3:])
+    theta = math.acos(float(h0 @ h1) / float(np.linalg.norm(h0) * np.linalg.norm(h1)))
+    assert math.degrees(theta) == pytest.approx(3.0, abs=2e-3)  # less the lunar pole's motion over hours
+    closed_form = 2.0 * math.sqrt(4902.800076 / 2838.0) * math.sin(theta / 2.0) * 1e3  # m/s
+    total = sum(b["dv_m_s"] for b in burns)
+    print(f"{method}: {total:.4f} m/s for {math.degrees(theta):.5f} deg, closed form {closed_form:.4f} m/s")
+    assert total == pytest.approx(closed_form, rel=1e-4)
+    assert result.final["elements"]["a_km"] == pytest.approx(2838.0, rel=1e-9)
+    assert result.final["elements"]["e"] < 1e-9

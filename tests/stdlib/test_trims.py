@@ -163,6 +163,18 @@ def test_sun_radial_speed_and_plane_angles_follow_the_corrected_equations():
     assert ratio == pytest.approx(expect, rel=1e-8)
 
 
+@pytest.mark.parametrize("nu", [0.3, 1.0, 1.7, 2.6, 4.4, 5.9])
+def test_sun_from_a_circle_of_the_desired_radius_is_the_one_impulse_plane_change(nu):
+    """From the circle r_d (n = 1, v_T1 = 1) the cost sqrt A + sqrt B = 2 sin(w1/2) + 2 sin(w2/2) is
+    concave in w1: the optimum is at an end, one impulse turning the velocity by sigma about r,
+    closed form 2 v sin(|sigma|/2); the interior root of (12) is the maximum, 4 v sin(sigma/4)."""
+    x = keplerian_to_cartesian(Elements(R_D, 0.0, math.radians(120.0), 0.3, 0.0, nu), MU)
+    sun = sun_transfer(MU, x, R_D, I_D)
+    v = math.sqrt(MU / R_D)
+    assert sun.dv == pytest.approx(2.0 * v * math.sin(0.5 * abs(sun.sigma)), rel=1e-10)
+    assert min(abs(sun.omega1), abs(sun.omega2)) < 1e-9
+
+
 def test_sun_reduces_to_hohmann_between_coplanar_circles():
     x = keplerian_to_cartesian(Elements(3500.0, 0.0, I_D, 0.3, 0.0, 0.8), MU)
     sun = sun_transfer(MU, x, R_D, I_D)

@@ -1,7 +1,9 @@
 """The server's incremental parse (lsp/incremental.py) and its check of a parsed document
 (lsp/analysis.check_document) against the core: after any sequence of edits, the Document
 is exactly `syntax.parse` of the text (items, spans, comments, diagnostics), and the
-diagnostics are exactly `session.check_text`'s."""
+diagnostics are exactly `session.check_text`'s. `syntax.parse` is itself chunked, so both are
+also held to an independent reference: the LALR parser run over the whole file at once, which
+a file without syntax errors must parse to the same items, spans and comments."""
 
 from __future__ import annotations
 
@@ -9,6 +11,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from lsp_support import NON_ASCII, SCENARIOS
 
+from mis.interpreter import syntax
 from mis.interpreter.session import check_text
 from mis.interpreter.syntax import parse
 from mis.lsp.analysis import check_document
@@ -48,13 +51,27 @@ PIECES = st.sampled_from(
 EDITS = st.lists(st.tuples(st.floats(0, 1), st.integers(0, 6), PIECES), min_size=1, max_size=8)
 
 
-def same_as_the_core(parser: IncrementalParser, text: str) -> None:
+def whole_file(text: str) -> syntax.Document:
+    """The independent reference: one driver (the LALR parser with its panic-mode recovery) over
+    the whole text, no chunks, no cache, no shifted spans."""
+    driver = syntax._Driver(text)
+    return syntax.Document(driver.run(), syntax._collect_comments(text), driver.diagnostics, text)
+
+
+def same_as_the_core(parser: IncrementalParser, text: str) -> bool:
+    """The incremental Document is the core's; where the whole-file parse finds no syntax error, it
+    is also the whole-file parse's (and has no error either). Returns whether the text was valid."""
     doc = parser.parse(text)
     core = parse(text)
     assert doc.items == core.items
     assert doc.comments == core.comments
     assert doc.diagnostics == core.diagnostics
     assert check_document(text, "f.mis", doc).diagnostics == check_text(text, "f.mis").diagnostics
+    whole = whole_file(text) if "\x00" not in text else None
+    if whole is None or whole.diagnostics:
+        return False
+    assert doc.items == whole.items and doc.comments == whole.comments and doc.diagnostics == []
+    return True
 
 
 def test_chunks_start_at_items_outside_brackets():
@@ -65,34 +82,45 @@ def test_chunks_start_at_items_outside_brackets():
     assert starts == ['mission "x" {', "station s { lat [1,", "terminate at T0"]
 
 
+def test_every_shipped_scenario_parses_as_the_whole_file_does():
+    assert len(TEXTS) >= 10
+    for text in TEXTS:
+        assert same_as_the_core(IncrementalParser(), text)
+
+
 def test_an_edit_reparses_only_its_chunk():
     text = TEXTS[0]
     parser = IncrementalParser()
-    same_as_the_core(parser, text)
+    assert same_as_the_core(parser, text)
     cached = dict(parser._cache)
     edited = text.replace("500 kg", "600 kg") if "500 kg" in text else text.replace("1200 kg", "1300 kg")
-    same_as_the_core(parser, edited)
+    assert edited != text
+    assert same_as_the_core(parser, edited)  # and the whole-file parse of the edited text
     assert len(set(parser._cache) - set(cached)) == 1
 
 
-def test_a_syntax_error_makes_the_whole_file_parse_as_one():
-    """The core's error recovery depends on what came before the error: here a line of words
-    after the header comments makes it drop every item of the file, which parsing the chunks
-    from the error on would not."""
+def test_a_syntax_error_is_reported_on_its_line_and_every_item_is_kept():
+    """A line of words after the header comments (the first comment line cut in two): the errors
+    are on that line only, every item of the file is kept, and the Document is the whole-file
+    parse's, diagnostics included (its panic-mode recovery also resumes at the next line)."""
     text = TEXTS[0]
     i = text.index("\n") // 2
     broken = text[:i] + "station s { lat 1 deg }\n" + text[i:]
     parser = IncrementalParser()
-    same_as_the_core(parser, text)
-    same_as_the_core(parser, broken)
-    same_as_the_core(parser, text)
+    assert same_as_the_core(parser, text)
+    assert not same_as_the_core(parser, broken)
+    doc, whole = parser.parse(broken), whole_file(broken)
+    assert doc.diagnostics and {d.span.line for d in doc.diagnostics} == {2}
+    assert [(it.keyword, it.name) for it in doc.items] == [(it.keyword, it.name) for it in parse(text).items]
+    assert (doc.items, doc.comments, doc.diagnostics) == (whole.items, whole.comments, whole.diagnostics)
+    assert same_as_the_core(parser, text)
 
 
 @settings(max_examples=200, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(st.sampled_from(TEXTS), EDITS)
 def test_incremental_parses_of_an_edited_file_are_the_cores(text, edits):
     parser = IncrementalParser()
-    same_as_the_core(parser, text)
+    assert same_as_the_core(parser, text)
     for where, length, piece in edits:
         i = int(where * len(text))
         text = text[:i] + piece + text[i + length :]

@@ -195,16 +195,28 @@ def test_step9_rotation_is_the_orbit_plane_frame():
 
 
 def test_best_departure_point_beats_every_sampled_point_and_the_hohmann_plus_plane_change():
+    """36 points one revolution apart in time, each checked: a plane of inclination i_d passes
+    through a point iff its declination is at most 180 deg - i_d = 63.5 deg (step 3), which the
+    i = 120 deg orbit (declinations up to 60 deg) meets everywhere."""
     x = ellipse_state()
     best = sun_transfer_best(MU, x, R_D, I_D)
     period = cartesian_to_keplerian(x, MU).period(MU)
+    checked = 0
     for t in np.linspace(0.0, period, 37)[:-1]:
         r, v = kepler_step(MU, x[:3], x[3:], t)
-        try:
-            assert best.dv <= sun_transfer(MU, np.concatenate([r, v]), R_D, I_D).dv + 1e-12
-        except ValueError:
-            pass  # no plane of inclination i_d through that point
+        assert abs(r[2]) / np.linalg.norm(r) <= math.sin(I_D)
+        assert best.dv <= sun_transfer(MU, np.concatenate([r, v]), R_D, I_D).dv + 1e-12
+        checked += 1
+    assert checked == 36
     assert best.dv < trim_cost(MU, x, R_D, I_D).total
+
+
+def test_sun_refuses_a_departure_point_no_plane_of_the_inclination_passes_through():
+    """Step 3: above declination 180 deg - i_d (63.5 deg) no plane of inclination i_d contains r."""
+    x = keplerian_to_cartesian(Elements(R_D, 0.0, math.radians(90.0), 0.3, 0.0, math.radians(70.0)), MU)
+    assert math.degrees(math.asin(x[2] / np.linalg.norm(x[:3]))) == pytest.approx(70.0)
+    with pytest.raises(ValueError, match="no plane of inclination"):
+        sun_transfer(MU, x, R_D, I_D)
 
 
 # ---- targeted trim ----------------------------------------------------------------------------

@@ -8,9 +8,11 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from reference_flight import closest_approach, state_after
 
 from mis.interpreter.execute import run
 from mis.interpreter.session import check_file, check_text
+from mis.stdlib.timescales import to_et
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -59,12 +61,23 @@ def test_raeb_ends_in_the_circular_lunar_orbit_it_targets(raeb):
 
 
 def test_raeb_zero_iterate_meets_its_arrival_targets(raeb):
-    result, _ = raeb
+    """The targeter's own last evaluation, and the injection state it returns re-flown by the
+    independent integrator (reference_flight: scipy DOP853 on jplephem positions) to the Moon."""
+    result, rec = raeb
     z = result.events[0]["zero_iterate"]
     assert z["refined"] and z["arrival"]["r_ca_km"] == pytest.approx(2838, abs=0.5)
     assert z["arrival"]["inclination_deg"] == pytest.approx(116.5, abs=1e-3)
     assert z["arrival"]["c3_km2_s2"] == pytest.approx(0.62, abs=1e-3)
     assert z["arrival"]["utc"].startswith("1973-06-15T05:1")
+    t0, x0 = rec.by_vehicle["rae_b"][0]  # the injection, before the 1-min dispersion
+    assert t0 == result.events[0]["et"]
+    ref = closest_approach(t0, x0)
+    inclination = math.degrees(ref.inclination(ref.t_soi))  # the zero iterate's equator: of t_SI
+    print(f"re-flown: r_ca {ref.r_ca:.4f} km, i {inclination:.5f} deg, C3 {ref.c3:.6f}")
+    assert ref.r_ca == pytest.approx(2838.0, abs=0.5)
+    assert inclination == pytest.approx(116.5, abs=1e-3)
+    assert ref.c3 == pytest.approx(0.62, abs=1e-3)
+    assert abs(ref.t_ca - to_et("1973-06-15T05:15:00")) < 600.0  # MAESTRO's 05:15 UTC
 
 
 def test_raeb_midcourse_retargets_the_perturbed_arrival(raeb):
@@ -80,6 +93,15 @@ def test_raeb_midcourse_retargets_the_perturbed_arrival(raeb):
     assert loi["dv_m_s"] == pytest.approx(700.0) and loi["parent"] == "loi"
     # the retro fires at the n-body perilune: radius 2838 km, the arrival the midcourse targeted
     assert loi["elements"]["rp_km"] == pytest.approx(2838.0, abs=0.1)
+    # and the state after mc1 re-flown by the independent integrator arrives there too
+    _, rec = raeb
+    ref = closest_approach(mc1["et"], state_after(rec.by_vehicle["rae_b"], mc1["et"]))
+    inclination = math.degrees(ref.inclination(mc1["et"]))  # the law's equator: of the midcourse epoch
+    print(f"re-flown from mc1: r_ca {ref.r_ca:.4f} km, i {inclination:.5f} deg, "
+          f"t_ca - loi {ref.t_ca - loi['et']:.3f} s")
+    assert ref.r_ca == pytest.approx(2838.0, abs=0.1)
+    assert inclination == pytest.approx(116.5, abs=1e-3)
+    assert abs(ref.t_ca - loi["et"]) < 1.0  # s: the retro fired at the reference's perilune
 
 
 def test_raeb_trims_are_closed_loop_burns_scheduled_by_the_trim(raeb):
@@ -185,7 +207,6 @@ def _tilted_circle_text(method: str) -> str:
     vehicle 50 deg past the node when the trim is decided (the state given in ICRF)."""
     from mis.stdlib.conics import Elements, keplerian_to_cartesian
     from mis.stdlib.frames import body_equatorial
-    from mis.stdlib.timescales import to_et
 
     rot = body_equatorial("Moon", to_et("2026-03-01T00:00:00"))
     el = Elements(2838.0, 0.0, math.radians(119.5), math.radians(30.0), 0.0, math.radians(50.0))

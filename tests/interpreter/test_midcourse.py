@@ -4,8 +4,11 @@ statistics of simulated samples; W before and after against the predict events' 
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
+from reference_flight import closest_approach, state_after
 
 from mis.interpreter.execute import run
 from mis.interpreter.session import check_text
@@ -47,10 +50,10 @@ NONLINEAR = '''midcourse mc1 at T0 + 12 h {{
 }}'''
 
 
-def run_text(events: str, mode: str = "nominal", seed: int = 0):
+def run_text(events: str, mode: str = "nominal", seed: int = 0, recorders=()):
     checked = check_text(HEADER.format(events=events))
     assert [d.message for d in checked.diagnostics if d.severity == "error"] == []
-    result = run(checked.loaded.scenario, mode, None, [], seed=seed)
+    result = run(checked.loaded.scenario, mode, None, list(recorders), seed=seed)
     assert result.status == "ok", result.failure
     return result
 
@@ -65,13 +68,36 @@ ARRIVAL = "terminate arrival at closest_approach(Moon)"
 # -- nonlinear laws, nominal mode
 
 
+class States:
+    def __init__(self):
+        self.states: list[tuple[float, np.ndarray]] = []
+
+    def state(self, vehicle, et, x):
+        self.states.append((et, np.array(x)))
+
+    def event(self, *a): pass
+    def covariance(self, *a): pass
+    def measurement(self, *a): pass
+    def residual(self, *a): pass
+    def finish(self, r): pass
+
+
 def test_minimum_fuel_law_hits_the_arrival_it_targets_in_nbody():
-    result = run_text(NONLINEAR.format(extra="") + "\n" + ARRIVAL)
+    """The run's own arrival, and the state after mc1 re-flown by the independent integrator
+    (reference_flight: scipy DOP853 on jplephem positions, not the propagator that targeted)."""
+    rec = States()
+    result = run_text(NONLINEAR.format(extra="") + "\n" + ARRIVAL, recorders=[rec])
     mc1 = event(result, "mc1")
     assert mc1["converged"] and 1.0 < mc1["dv_m_s"] < 20.0
     el = result.final["elements"]
     assert el["center"] == "Moon" and el["rp_km"] == pytest.approx(3000.0, abs=0.1)
     assert el["i_deg"] == pytest.approx(150.0, abs=0.05)
+    ref = closest_approach(mc1["et"], state_after(rec.states, mc1["et"]))
+    inclination = math.degrees(ref.inclination(mc1["et"]))  # `pole equator`: the equator of the midcourse
+    print(f"re-flown: r_ca {ref.r_ca:.4f} km, i {inclination:.5f} deg, "
+          f"t_ca - run {ref.t_ca - result.final['et']:.3f} s")
+    assert ref.r_ca == pytest.approx(3000.0, abs=0.1) and inclination == pytest.approx(150.0, abs=1e-3)
+    assert abs(ref.t_ca - result.final["et"]) < 1.0
     # fuel by the rocket equation at Isp 300 s
     assert mc1["fuel_kg"] == pytest.approx(500 * (1 - np.exp(-mc1["dv_m_s"] / 1e3 / (300 * 9.80665e-3))), rel=1e-9)
 

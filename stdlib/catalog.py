@@ -258,7 +258,8 @@ LAWS: tuple[PluginSpec, ...] = (
              Param("seed", "int", "Seed of the calibration ensemble: the same preflight tables in every "
                    "run and sample.", 0, ge=0),
              Param("range_sigma", "length", "σ_r,mc: 1-sigma noise of the measured range (simulate mode; "
-                   "TN Table I: 0, 22, 44 km).", 0.0, ge=0.0))),
+                   "TN Table I: 0, 22, 44 km), and of the members' ranges of an approach calibration with "
+                   "`dispersion midcourse` (every mode).", 0.0, ge=0.0))),
     _law("fixed_angle_approach", "NASA TN D-6461's approach guidance: preflight, the perilune radius and "
          "speed of an ensemble of dispersed trajectories are faired against D, their deviation along the "
          "star line at the maneuver ([A1], or [A2] without a range). Onboard: D from the measured "

@@ -28,7 +28,9 @@ The approach (`fixed_angle_approach_correction`):
   nominal's first closest approach, which the maneuver must precede.
 - Preflight (§4.2-4.3): members at the maneuver epoch, dispersed at `disperse_at` (spherical or
   the initial covariance, seeded by the law's `seed`) or, with `dispersion midcourse`, the latest
-  fixed-angle midcourse's ensemble, each with its own fixed-angle ΔV (the TN's trajectories).
+  fixed-angle midcourse's ensemble, each with its own fixed-angle ΔV from its range plus
+  N(0, range_sigma) of that midcourse (the TN's trajectories, §6.2: "random perturbations after
+  first midcourse ... caused by onboard measurement error").
   Their perilune radius and speed, flown to closest approach in the mission's propagator, are
   faired against D ([A1], or [A2] without `measure_range`).
 - Onboard: D from the star-to-body angle of the vehicle (the actual state plus N(0, angle_sigma),
@@ -108,7 +110,8 @@ def fixed_angle_correction(ctx: RunContext, e: MidcourseEvent) -> dict[str, Any]
     out.update(_vehicle(ctx, e, cal, x_inj, t_inj, x_now, dv))
     out["ensemble"] = _ensemble(ctx, e, cal, x_inj, t_inj, deviations)
     ctx.law_state[e.name] = {"law": "fixed_angle", "vehicle": v.name, "t": t_burn, "calibration": cal,
-                             "deviations": deviations, "t_inj": t_inj, "x_inj": x_inj, "dr_km": dr}
+                             "deviations": deviations, "t_inj": t_inj, "x_inj": x_inj, "dr_km": dr,
+                             "range_sigma": p.range_sigma, "seed": p.seed}
     return out
 
 
@@ -342,12 +345,18 @@ def _approach_members(ctx: RunContext, e: MidcourseEvent, nom: _Nominal,
                           "before it", nom.t, e.name)
         name, mc = found
         cal = mc["calibration"]
+        # TN D-6461 §6.2: the perturbations after the midcourse are its onboard range error, so each
+        # member measures its range with N(0, sigma_r,mc) (seeded by the midcourse law's seed alone)
+        rng = np.random.default_rng(np.random.SeedSequence(mc["seed"], spawn_key=(6461, 7)))
+        n_members, sigma = len(cal.dr), mc["range_sigma"]
+        errors = rng.normal(0.0, sigma, n_members) if sigma > 0.0 else np.zeros(n_members)
         members = []
-        for d, dr in zip(mc["deviations"], cal.dr, strict=True):  # as the midcourse's ensemble flies them
+        for d, dr, n in zip(mc["deviations"], cal.dr, errors, strict=True):  # the midcourse's ensemble
             at_burn = _coast(prop, mc["t_inj"], mc["x_inj"] + d, (cal.t_fix, cal.t_burn))
-            members.append(_coast(prop, cal.t_burn, _kicked(at_burn, cal.gain.lookup(dr) * cal.direction),
+            members.append(_coast(prop, cal.t_burn, _kicked(at_burn, cal.gain.lookup(dr + n) * cal.direction),
                                   (nom.t,)))
-        return np.array(members), {"dispersion": "midcourse", "midcourse": name, "samples": len(members)}
+        return np.array(members), {"dispersion": "midcourse", "midcourse": name, "samples": len(members),
+                                   "range_sigma_km": mc["range_sigma"]}
     t_d = nom.t_inj + p.disperse_at
     if t_d > nom.t + 1e-6:
         raise Failure(f"law {p.plugin}: the members are dispersed (disperse_at T + "

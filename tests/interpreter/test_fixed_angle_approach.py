@@ -309,3 +309,35 @@ def test_a_missing_or_unknown_star_is_a_positioned_diagnostic(law, said):
     errors = [d for d in check_text(source).diagnostics if d.severity == "error"]
     assert errors and all(d.span is not None for d in errors)
     assert said in " ".join(d.message + " ".join(d.hints) for d in errors)
+
+
+def test_with_midcourse_range_noise_the_approach_calibration_predicts_the_flown_dispersion(tmp_path):
+    """TN D-6461 §6.2: the perturbations after the midcourse are its onboard range error (σ_r,mc), so the
+    approach calibration is built on members that carry it. Truth: a Monte Carlo of the shipped scenario
+    with σ_r,mc = 44 km (16 samples, each with its own injection error, range and star-angle noise,
+    flown in n-body): the rms perilune error after ap1 and after ap2 within the χ²(16) 99 % bounds of
+    the calibration ensemble's rms (the dispersion the calibration claims). Built from noise-free
+    members the ensemble claimed 43 and 21 km where the samples flew 207 and 218 km."""
+    from pathlib import Path
+
+    from scipy.stats import chi2
+
+    text = (Path(__file__).resolve().parents[2] / "scenarios" / "fixed_angle" / "translunar.mis").read_text()
+    text = text.replace("    degree 1\n    seed 0\n", "    degree 1\n    seed 0\n    range_sigma 44 km\n")
+    assert "range_sigma 44 km" in text
+    scenario = check_text(text).loaded.scenario
+    nominal = run_text(text)
+    ensembles = {e["name"]: e["ensemble"]["perilune_error_rms_km"] for e in nominal.events if "ensemble" in e}
+    claimed = {"ap1": ensembles["ap1"]["approach"], "ap2": ensembles["ap2"]["second"]}
+    n = 16
+    result = run_montecarlo(scenario, tmp_path, samples=n, seed=1, workers=1)
+    assert result.montecarlo["failures"] == 0
+    _, samples = read_store(tmp_path / "samples.duckdb")
+    lo, hi = (math.sqrt(chi2.ppf(q, n) / n) for q in (0.005, 0.995))
+    for name, rms_claimed in claimed.items():
+        errors = np.array([next(e for e in s["events"] if e["name"] == name)["perilune"]["error_after_km"]
+                           for s in samples])
+        ratio = float(np.sqrt(np.mean(errors**2))) / rms_claimed
+        print(f"{name}: samples' rms {ratio * rms_claimed:.1f} km, ensemble's {rms_claimed:.1f} km, "
+              f"ratio {ratio:.2f} in [{lo:.2f}, {hi:.2f}]")
+        assert lo <= ratio <= hi

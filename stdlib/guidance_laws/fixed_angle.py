@@ -30,7 +30,8 @@ PLUGIN = declare(
         Param("seed", "int", "Seed of the calibration ensemble: the same preflight tables in every "
               "run and sample.", 0, ge=0),
         Param("range_sigma", "length", "σ_r,mc: 1-sigma noise of the measured range (simulate mode; "
-              "TN Table I: 0, 22, 44 km).", 0.0, ge=0.0)),
+              "TN Table I: 0, 22, 44 km), and of the members' ranges of an approach calibration with "
+              "`dispersion midcourse` (every mode).", 0.0, ge=0.0)),
     equivalent="fta")
 
 

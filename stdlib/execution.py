@@ -23,6 +23,8 @@ and are normal to dv and to each other. The model is undefined when dv lies alon
 
 * `qcomp`: the closed-form covariance Q~ (7.23) with the digest's verified QCOMP formulas, in the
   pole frame; equal to G diag(sigma^2) G^T.
+* `expected_qcomp`: E[QCOMP(dv)] over a random correction dv ~ N(mean, cov), what a statistical
+  midcourse's Q~ is (STEAP's QCOMP at the single vector E[dV] understates it).
 * `execution_error`: (7.21) for actual values of the four sources (SIMUL).
 * `sample_execution_errors`: actual sources drawn from a numpy Generator, each normal or uniform
   with the given sigma (uniform on [-sqrt 3 sigma, sqrt 3 sigma]; MAESTRO's resolution error is
@@ -140,6 +142,65 @@ def qcomp(dv, model: ExecutionErrorModel) -> np.ndarray:
     q[2, 2] = z * z * along + mu2 * sb2
     q[1, 0], q[2, 0], q[2, 1] = q[0, 1], q[0, 2], q[1, 2]
     return rot.T @ q @ rot
+
+
+QUADRATURE_POINTS = 10  # Gauss-Hermite points per axis of expected_qcomp (10^3 nodes)
+
+
+def _qcomp_nodes(d: np.ndarray, model: ExecutionErrorModel) -> tuple[np.ndarray, np.ndarray]:
+    """QCOMP's closed form at many dv (rows of d, already in the pole frame): (Q (n, 3, 3), usable (n,)),
+    a node being unusable where QCOMP is undefined (a zero dv or a dv along the pole)."""
+    x, y, z = d[:, 0], d[:, 1], d[:, 2]
+    mu2 = x * x + y * y
+    rho2 = mu2 + z * z
+    ok = (rho2 > 0.0) & (mu2 > 1e-24 * rho2)
+    mu2 = np.where(ok, mu2, 1.0)
+    rho2 = np.where(ok, rho2, 1.0)
+    sk2, ss2, sa2, sb2 = model.sigmas**2
+    along = sk2 + ss2 / rho2
+    q = np.empty((d.shape[0], 3, 3))
+    q[:, 0, 0] = x * x * along + y * y * rho2 * sa2 / mu2 + x * x * z * z * sb2 / mu2
+    q[:, 0, 1] = x * y * (along - rho2 * sa2 / mu2 + z * z * sb2 / mu2)
+    q[:, 0, 2] = x * z * (along - sb2)
+    q[:, 1, 1] = y * y * along + x * x * rho2 * sa2 / mu2 + y * y * z * z * sb2 / mu2
+    q[:, 1, 2] = y * z * (along - sb2)
+    q[:, 2, 2] = z * z * along + mu2 * sb2
+    q[:, 1, 0], q[:, 2, 0], q[:, 2, 1] = q[:, 0, 1], q[:, 0, 2], q[:, 1, 2]
+    return q, ok
+
+
+def expected_qcomp(mean, cov, model: ExecutionErrorModel, points: int = QUADRATURE_POINTS) -> np.ndarray:
+    """Q~ = E[QCOMP(dv)] over the correction dv ~ N(mean, cov): the execution-error covariance of a
+    correction that is itself random (ERRAN's statistical dV, covariance S (7.46), plus the
+    non-statistical dV_UP as the mean), by Gauss-Hermite quadrature over N(mean, cov).
+
+    STEAP sizes Q~ by QCOMP at the one vector "E[dV]" = rho alpha (7.47), rho = E|dV| (7.49), which
+    understates every source that grows with |dV|: the proportional error's E[k^2 dv dv^T] =
+    sigma_k^2 (cov + mean mean^T) has the trace sigma_k^2 E|dV|^2, not sigma_k^2 (E|dV|)^2, and the
+    pointing errors (sigma_alpha = sigma_beta) give sigma^2 (E|dV|^2 I - E[dv dv^T]); both are
+    polynomials of degree 2 in dv, which the quadrature integrates exactly. The resolution error's
+    sigma_s^2 E[dv dv^T / |dv|^2] (and unequal pointing sigmas) are not polynomials; 10 points per
+    axis take them to well under 1 % (tests/stdlib/test_execution.py against sampled errors).
+    A degenerate cov (a rank-deficient S) is integrated over its support. ValueError where QCOMP is
+    undefined at every node (dv = 0, or dv along the pole)."""
+    m = np.asarray(mean, dtype=float).reshape(3)
+    c = 0.5 * (np.asarray(cov, dtype=float).reshape(3, 3) + np.asarray(cov, dtype=float).reshape(3, 3).T)
+    lam, vec = np.linalg.eigh(c)
+    root = vec * np.sqrt(np.clip(lam, 0.0, None))
+    if not np.any(root):
+        return qcomp(m, model)
+    z, w = np.polynomial.hermite_e.hermegauss(points)  # probabilists': weight exp(-z^2/2)
+    w = w / w.sum()
+    grid = np.stack(np.meshgrid(z, z, z, indexing="ij"), axis=-1).reshape(-1, 3)
+    weight = np.prod(np.stack(np.meshgrid(w, w, w, indexing="ij"), axis=-1).reshape(-1, 3), axis=1)
+    rot = _pole_frame(model.pole)
+    d = (m + grid @ root.T) @ rot.T
+    q, ok = _qcomp_nodes(d, model)
+    if not np.any(ok):
+        raise ValueError("QCOMP is undefined for a zero dv or a dv along the pole")
+    weight = np.where(ok, weight, 0.0)
+    q_mean = np.einsum("n,nij->ij", weight / weight.sum(), q)
+    return rot.T @ q_mean @ rot
 
 
 def execution_error(dv, k: float, s: float, d_alpha: float, d_beta: float, pole=_Z) -> np.ndarray:

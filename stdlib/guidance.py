@@ -36,7 +36,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from mis.stdlib.bplane import bplane_jacobian, linear_bplane
-from mis.stdlib.execution import ExecutionErrorModel, qcomp
+from mis.stdlib.execution import ExecutionErrorModel, expected_qcomp
 from mis.stdlib.targets import FlybyProblem
 
 HY_CONSTANT = math.sqrt(5.4)  # (7.49) as printed (steap-overview §14 item 13)
@@ -212,13 +212,18 @@ class ErranGuidance:
 
 def erran_guidance(policy: LinearPolicy, p_k, p_c, execution: ExecutionErrorModel | None = None,
                    dv_update=None) -> ErranGuidance:
-    """One ERRAN midcourse event (GUIDM): S, the statistical dV, Q~ = QCOMP(E[dV] + dV_UP) (zero
-    without an execution model, as at injection), the P_K/P_C update and W before and after."""
+    """One ERRAN midcourse event (GUIDM): S, the statistical dV, Q~ = E[QCOMP(dV)] over the correction
+    dV ~ N(dV_UP, S) (execution.expected_qcomp; zero without an execution model, as at injection), the
+    P_K/P_C update and W before and after. STEAP takes QCOMP at the single vector E[dV] + dV_UP, which
+    sizes the proportional and pointing errors by (E|dV|)^2 where they grow with E|dV|^2 (on RAE-B's
+    mc1, E|dV| = 5.95 m/s and sigma = 4.49 m/s: 1.57x in variance)."""
     s = dv_covariance(policy.gamma, p_c, p_k)
     stat = statistical_dv(s)
     dv_up = np.zeros(3) if dv_update is None else np.asarray(dv_update, dtype=float)
-    total = stat.vector + dv_up
-    q = np.zeros((3, 3)) if execution is None or not np.any(total) else qcomp(total, execution)
+    if execution is None or not (np.any(dv_up) or np.any(s)):
+        q = np.zeros((3, 3))
+    else:
+        q = expected_qcomp(dv_up, s, execution)
     p_k_plus, p_c_plus = guidance_update(p_k, q)
     return ErranGuidance(policy, s, stat, dv_up, q, p_k_plus, p_c_plus, target_covariance(policy.eta, p_c),
                          target_covariance(policy.eta, p_c_plus))

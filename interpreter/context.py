@@ -175,3 +175,17 @@ def bplane_sigmas(ctx: RunContext, body: str, et: float, x: np.ndarray, pole: st
             "sigma_ltof_s": float(c.sigma_ltof), "sigma_c3_km2_s2": float(c.sigma_c3)}
 
 
+
+
+CROSSING_STEP = 30.0  # s: the central difference of the state along the trajectory at a sphere crossing
+
+
+def crossing_projection(ctx: RunContext, body: str, et: float, x: np.ndarray) -> np.ndarray:
+    """Π of stdlib.bplane.sphere_crossing_projection for the vehicle's state x (relative to the
+    propagator's centre) crossing `body`'s sphere at et: the relative state's rate by a central
+    difference of CROSSING_STEP along the mission's propagator."""
+    prop, h = ctx.propagator, CROSSING_STEP
+    ahead, behind = (prop.propagate(et, x, et + s * h).x1 for s in (1.0, -1.0))
+    rel = lambda t, y: ctx.shift(y, t, prop.center, body)  # noqa: E731
+    rate = (rel(et + h, ahead) - rel(et - h, behind)) / (2.0 * h)
+    return bplane.sphere_crossing_projection(rel(et, x), rate)

@@ -253,6 +253,10 @@ class Runner:
     def _move(self, v: Vehicle, arc: Arc, t: float) -> None:
         """The vehicle to epoch t along the arc; the covariance layer along with it."""
         nav, sample = self.ctx.nav, self.ctx.sample
+        reference = None  # the targeted reference X_ref = X̃ − offset, flown (not linearised) beside X̃
+        if sample is not None and np.any(sample.offset) and t != v.et:
+            ref_arc = self.ctx.propagator.propagate(v.et, v.x - sample.offset, t)
+            reference = ref_arc.x1 if ref_arc.t1 == t else None
         if nav is not None and nav.started and t != v.et:
             stm = arc.stm if t == arc.t1 else self.ctx.propagator.propagate(v.et, v.x, t, stm=True).stm
             phi_a = nav.advance(v.et, v.x, t, stm)
@@ -263,6 +267,8 @@ class Runner:
                     raise Failure(str(e), e.et, e.event) from None
         v.x = arc.state(t) if t != arc.t1 else arc.x1
         v.et = t
+        if reference is not None:
+            sample.offset = v.x - reference
         if nav is not None and nav.started:
             for r in self.recorders:
                 r.covariance(v.name, nav.record(t))

@@ -8,7 +8,8 @@ What a sample result holds (the executor's contract, interpreter/montecarlo.py)
 as in summary.json), "final": {...}}``, where an EVENT may have
 
 - ``dv_m_s``, ``fuel_kg``, ``burn_s``: numbers;
-- ``bplane``: ``{"bdt_km", "bdr_km", "ltof_s", "c3_km2_s2", "v_inf_km_s"}`` as in summary.json;
+- ``bplane``: ``{"bdt_km", "bdr_km", "ltof_s", "c3_km2_s2", "v_inf_km_s"}`` as in summary.json; likewise
+  ``bplane_actual`` (a simulated prediction: the actual trajectory's) and ``bplane_error`` (actual − nominal);
 - ``target_errors``: ``{GROUP: {QUANTITY: number}}``, e.g. ``{"nav": {"bdt_km": .., "bdr_km": ..},
   "ex": {...}, "tot": {...}}`` (STEAP's ε_nav, ε_ex, ε_tot); a flat ``{QUANTITY: number}`` is the group
   ``"total"``.
@@ -33,6 +34,9 @@ from typing import Any
 import numpy as np
 
 BPLANE_EXTRAS = ("ltof_s", "c3_km2_s2", "v_inf_km_s")
+# a simulated prediction's B-plane: of the nominal (in SIMUL the estimate's trajectory), of the actual
+# trajectory, and the actual's error from the nominal (what covariance mode's P_C describes)
+BPLANE_KEYS = ("bplane", "bplane_actual", "bplane_error")
 SCALARS = ("dv_m_s", "fuel_kg", "burn_s")
 # STEAP §6.4: the residual-ratio intervals, [lower, upper)
 RATIO_EDGES = (-math.inf, -2.5, -1.5, -0.5, 0.5, 1.5, 2.5, math.inf)
@@ -286,9 +290,10 @@ def event_statistics(results: Sequence[Mapping[str, Any]]) -> dict[str, dict[str
             stats = describe(e.get(q) for e in events)
             if stats is not None:
                 entry[q] = stats
-        bplane = _bplane_statistics([e["bplane"] for e in events if isinstance(e.get("bplane"), Mapping)])
-        if bplane is not None:
-            entry["bplane"] = bplane
+        for key in BPLANE_KEYS:
+            bplane = _bplane_statistics([e[key] for e in events if isinstance(e.get(key), Mapping)])
+            if bplane is not None:
+                entry[key] = bplane
         groups = _target_error_groups(events)
         if groups:
             entry["target_errors"] = {g: _group_statistics(rows) for g, rows in groups.items()}
@@ -425,7 +430,9 @@ def sigma_ratio_bounds(n: int, confidence: float = 0.95) -> tuple[float, float]:
 def compare_with_covariance(block: Mapping[str, Any], covariance_summary: Mapping[str, Any],
                             confidence: float = 0.95) -> dict[str, Any]:
     """Monte Carlo σ over covariance mode's predicted σ, event by event, where both exist: the B-plane
-    (sigma_bdt_km, sigma_bdr_km, sigma_ltof_s, sigma_c3_km2_s2), the ΔV magnitude (sigma_dv_m_s), each
+    (sigma_bdt_km, sigma_bdr_km, sigma_ltof_s, sigma_c3_km2_s2; of the samples' actual trajectories,
+    `bplane_actual.*`, and of their errors from the sample's nominal, `bplane_error.*`, when the samples
+    carry them, else of what they report, `bplane.*`), the ΔV magnitude (sigma_dv_m_s), each
     target-error group's σ (covariance events carrying target_errors: {GROUP: {"sigma": {Q: σ}}}), and
     the mean |ΔV| over the Hoffman–Young statistical ΔV (dv_stat_m_s).
 
@@ -440,12 +447,18 @@ def compare_with_covariance(block: Mapping[str, Any], covariance_summary: Mappin
         if ce is None:
             continue
         entry: dict[str, Any] = {}
-        mb, cb = mc.get("bplane"), ce.get("bplane")
-        if isinstance(mb, Mapping) and isinstance(cb, Mapping):
+        cb = ce.get("bplane")
+        # the samples' actual B-plane and its error from their nominal where the samples carry them (a
+        # simulated prediction), else the B-plane they report
+        keys = [k for k in ("bplane_actual", "bplane_error") if isinstance(mc.get(k), Mapping)] or ["bplane"]
+        for bkey in keys:
+            mb = mc.get(bkey)
+            if not (isinstance(mb, Mapping) and isinstance(cb, Mapping)):
+                continue
             for key in ("sigma_bdt_km", "sigma_bdr_km", "sigma_ltof_s", "sigma_c3_km2_s2"):
                 c = _sigma_comparison(mb.get(key), cb.get(key), mb.get("n", 0), confidence)
                 if c is not None:
-                    entry[f"bplane.{key}"] = c
+                    entry[f"{bkey}.{key}"] = c
         dv = mc.get("dv_m_s")
         if isinstance(dv, Mapping):
             c = _sigma_comparison(dv.get("sigma"), ce.get("sigma_dv_m_s"), dv.get("n", 0), confidence)

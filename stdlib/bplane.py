@@ -283,3 +283,22 @@ def bplane_jacobian(x_rel: np.ndarray, mu: float, pole: np.ndarray) -> tuple[np.
         dc3,
     ])
     return values, jac
+
+
+def sphere_crossing_projection(x_rel, x_rel_dot) -> np.ndarray:
+    """Pi (6x6): the deviation at the crossing of the sphere |r| = R from the deviation dx at the
+    nominal crossing epoch, dx_c = Pi dx. A deviated trajectory crosses the sphere at t + dt with
+    dt = -(r_hat . dr) / (r_hat . v) (first order in |r + dr + v dt| = R), where its state is
+    dx + x_dot dt: Pi = I - x_dot [r_hat, 0]^T / (r_hat . v). x_rel and x_rel_dot are the state
+    relative to the body and its time derivative at the crossing (km, km/s, km/s^2).
+
+    Whatever is evaluated at a geometric event (the B-plane at SOI entry) varies this way when the
+    event's epoch is free: with the Earth's pull on the approach the osculating B-plane drifts
+    along the trajectory, so B at a fixed epoch and B at the crossing differ to first order."""
+    x = np.asarray(x_rel, dtype=float)[:6]
+    r_hat = _unit(x[:3], "the crossing position")
+    radial_rate = float(r_hat @ x[3:6])
+    if abs(radial_rate) <= 1e-12 * float(np.linalg.norm(x[3:6])):
+        raise ValueError("the trajectory grazes the sphere (r_hat . v = 0): the crossing epoch is not defined")
+    g = np.concatenate([r_hat, np.zeros(3)])
+    return np.eye(6) - np.outer(np.asarray(x_rel_dot, dtype=float)[:6], g) / radial_rate

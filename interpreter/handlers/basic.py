@@ -13,6 +13,7 @@ from mis.interpreter.context import (
     Vehicle,
     bplane_record,
     bplane_sigmas,
+    crossing_projection,
     vehicle_elements,
 )
 from mis.interpreter.graph import Node
@@ -227,6 +228,12 @@ def handle_predict(ctx: RunContext, node: Node) -> dict[str, Any]:
     out["bplane"] = record
     if record is None:
         out["note"] = f"the motion relative to {body} is not hyperbolic: no B-plane"
+    crossing = _sphere_crossing(e)
+    if ctx.sample is not None and record is not None:  # simulate: the actual trajectory where it reaches the event
+        flown = _actual_record(ctx, e, body, et, crossing)
+        if flown is not None:
+            out["bplane_actual"] = flown
+            out["bplane_error"] = {q: flown[q] - record[q] for q in BPLANE_ERRORS}
     if ctx.nav is not None and ctx.nav.started:
         v = ctx.vehicle
         pk_a, pc_a, thetas = ctx.nav.predicted_full(phi, v.et, v.x, et)
@@ -239,12 +246,50 @@ def handle_predict(ctx: RunContext, node: Node) -> dict[str, Any]:
         if record is not None:  # the B-plane of the state relative to the body (its ephemeris may be uncertain)
             center = ctx.propagator.center
             pk_rel, pc_rel = (ctx.nav.relative(p, body, center, et) for p in (pk_a, pc_a))
+            pi = crossing_projection(ctx, body, et, x) if crossing else np.eye(6)  # at the deviated crossing
+            pk_rel, pc_rel = pi @ pk_rel @ pi.T, pi @ pc_rel @ pi.T
             record.update(bplane_sigmas(ctx, body, et, x, e.pole, pk_rel))
             record["control"] = bplane_sigmas(ctx, body, et, x, e.pole, pc_rel)
             if actual is not None:
                 p_rel, mean_rel = ctx.nav.predicted_actual(phi, v.et, v.x, et, thetas, (body, center))
-                record["actual"] = actual_bplane(ctx, body, et, x, e.pole, p_rel, mean_rel)
+                record["actual"] = actual_bplane(ctx, body, et, x, e.pole, pi @ p_rel @ pi.T, pi @ mean_rel)
     return out
+
+
+BPLANE_ERRORS = ("bdt_km", "bdr_km", "ltof_s", "c3_km2_s2", "v_inf_km_s")
+
+
+def _sphere_crossing(e: PredictEvent) -> bool:
+    """Whether the prediction is taken where the trajectory crosses a sphere (SOI entry or exit, no
+    offset): then a deviated trajectory is compared where it crosses, not at the nominal's epoch."""
+    when = e.to if e.to is not None else e.time
+    return (when is not None and when.base == "geometric" and when.geometric in ("soi_entry", "soi_exit")
+            and when.altitude is None and when.offset == 0.0)
+
+
+def _actual_record(ctx: RunContext, e: PredictEvent, body: str, et: float, crossing: bool) -> dict[str, Any] | None:
+    """The B-plane of the sample's actual state (the actual world's dynamics from now), at the epoch of
+    the prediction, or, for a sphere crossing, where the actual trajectory itself crosses the sphere
+    (Newton on |r| − R along the actual propagator)."""
+    sample, v = ctx.sample, ctx.vehicle
+    prop = sample.actual_propagator
+    t, xa = v.et, sample.x_actual
+    if et != t:
+        arc = prop.propagate(t, xa, et)
+        if arc.t1 != et:
+            return None
+        t, xa = et, arc.x1
+    if crossing:
+        radius = ctx.env.soi(body)
+        for _ in range(4):
+            rel = ctx.shift(xa, t, prop.center, body)
+            rn = float(np.linalg.norm(rel[:3]))
+            dt = -(rn - radius) / float(rel[:3] @ rel[3:] / rn)
+            if abs(dt) < 1e-4:
+                break
+            xa = prop.propagate(t, xa, t + dt).x1
+            t += dt
+    return bplane_record(ctx, body, t, xa, e.pole)
 
 
 def actual_bplane(ctx: RunContext, body: str, et: float, x: np.ndarray, pole: str, p_actual: np.ndarray,

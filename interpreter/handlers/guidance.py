@@ -22,7 +22,7 @@ from typing import Any
 
 import numpy as np
 
-from mis.interpreter.context import Failure, RunContext, vehicle_elements
+from mis.interpreter.context import Failure, RunContext, crossing_projection, vehicle_elements
 from mis.interpreter.graph import Node
 from mis.interpreter.handlers.burns import apply_impulse, engine_isp, engine_model, schedule_burn
 from mis.interpreter.handlers.fixed_angle import fixed_angle_approach_correction, fixed_angle_correction
@@ -148,7 +148,72 @@ def linear_policy(ctx: RunContext, e: MidcourseEvent, kind: str, x: np.ndarray) 
     if kind == "fta":
         return guidance.fta_policy(arc.stm)
     m = guidance.bplane_partials(rel, ctx.env.gm(t.body), _pole(ctx, t, arc.t1, e.pole), "exact")
+    # the B-plane where the deviated trajectory enters the sphere, not at the nominal's entry epoch:
+    # 2VBP leaves the arrival time free, and the osculating B-plane drifts along the approach
+    m = m @ crossing_projection(ctx, t.body, arc.t1, arc.x1)
     return guidance.two_vbp_policy(m, arc.stm)
+
+
+COMPLETION_TOL = {"fta": 1e-3, "2vbp": 1e-3, "3vbp": 1e-3}  # km (and s for t_SI): the nonlinear miss left
+COMPLETION_STEPS = 6
+
+
+def _targets(ctx: RunContext, e: MidcourseEvent, kind: str, x_ref: np.ndarray) -> Any:
+    """τ(x) of the policy from the event's epoch, nonlinearly: FTA the position relative to the body at
+    the reference's closest-approach epoch; 2VBP (B·T, B·R) where the trajectory enters the SOI (its own
+    entry epoch, the pole fixed at the reference's); 3VBP (B·T, B·R, t_SI) as VARADA differences it."""
+    v, prop, t = ctx.vehicle, ctx.propagator, e.target
+    if kind == "3vbp":
+        body_state = lambda b, tt: np.zeros(6) if b == prop.center else ctx.env.state(b, prop.center, tt)  # noqa: E731
+        return guidance.soi_targets(prop, v.et, t.body, max_duration=ctx.scenario.mission.max_duration,
+                                    mu=ctx.env.gm(t.body), soi=ctx.env.soi(t.body),
+                                    pole=_pole(ctx, t, v.et, e.pole), body_state=body_state)
+    arc, _ = _arrival(ctx, e, kind, x_ref)
+    t_ref = arc.t1
+    if kind == "fta":
+        def at_ca(x: np.ndarray) -> np.ndarray:
+            end = prop.propagate(v.et, x, t_ref)
+            if end.stopped_by is not None and end.t1 != t_ref:
+                raise PropagationError(f"impact on {end.stopped_by.spec.body}", end.t1)
+            return ctx.shift(end.x1, t_ref, prop.center, t.body)[:3]
+        return at_ca
+    k = _pole(ctx, t, t_ref, e.pole)
+
+    def at_entry(x: np.ndarray) -> np.ndarray:
+        a, rel = _arrival(ctx, e, kind, x)
+        b = bplane.bplane(rel, ctx.env.gm(t.body), k)
+        return np.array([b.b_dot_t, b.b_dot_r])
+    return at_entry
+
+
+def _completed(ctx: RunContext, e: MidcourseEvent, kind: str, policy: guidance.LinearPolicy, x_ref: np.ndarray,
+               x_hat: np.ndarray) -> tuple[np.ndarray, dict[str, Any]]:
+    """SIMUL's commanded correction: ΔV̂ = Γ δX̂ (7.24), completed by Newton steps u ← u − η₂⁺ (τ(X̂ + u) − τ(X_ref))
+    until the estimate's trajectory meets the reference's target values nonlinearly. To first order it is
+    Γ δX̂, which covariance mode's statistics assume; the completion removes the second-order miss a
+    large correction leaves (RAE-B's 5-11 m/s mc1: B·T ≈ −2.5e-5 km/s² δt², δt the free arrival-time shift,
+    26 km mean), which no later linear correction would see, since each re-targets to the trajectory
+    before it (7.6). A completion that does not converge keeps the linear ΔV̂ and says so."""
+    dv = policy.dv(x_hat - x_ref)
+    if not np.any(dv):
+        return dv, {"iterations": 0, "miss": 0.0, "converged": True}
+    tau = _targets(ctx, e, kind, x_ref)
+    eta2 = policy.eta[:, 3:6]
+    pinv = np.linalg.inv(eta2) if eta2.shape[0] == 3 else eta2.T @ np.linalg.inv(eta2 @ eta2.T)
+    try:
+        goal = tau(x_ref)
+        u, miss = dv.copy(), math.inf
+        for k in range(COMPLETION_STEPS + 1):
+            kick = np.concatenate([np.zeros(3), u])
+            r = tau(x_hat + kick) - goal
+            miss = float(np.max(np.abs(r)))
+            if miss <= COMPLETION_TOL[kind]:
+                return u, {"iterations": k, "miss": miss, "converged": True, "linear_dv_m_s": float(np.linalg.norm(dv) * 1e3)}
+            u = u - pinv @ r
+    except (PropagationError, ValueError, Failure, np.linalg.LinAlgError) as exc:
+        return dv, {"iterations": 0, "converged": False, "reason": f"{exc}"}
+    return dv, {"iterations": COMPLETION_STEPS, "miss": miss, "converged": False,
+                "reason": "the Newton completion did not meet the tolerance; the linear correction is flown"}
 
 
 def _arrival(ctx: RunContext, e: MidcourseEvent, kind: str, x: np.ndarray, stm: bool = False) -> tuple[Any, np.ndarray]:
@@ -173,7 +238,10 @@ def handle_midcourse(ctx: RunContext, node: Node) -> dict[str, Any]:
     policy = linear_policy(ctx, e, kind, v.x) if (name in LINEAR or nav is not None) else None
     out: dict[str, Any] = {"law": name}
     if name in LINEAR:
-        dv = policy.dv(sample.reference_deviations(v.x)[1]) if sample is not None else np.zeros(3)
+        dv = np.zeros(3)
+        if sample is not None:
+            dx_hat = sample.reference_deviations(v.x)[1]
+            dv, out["completion"] = _completed(ctx, e, kind, policy, v.x - sample.offset, v.x - sample.offset + dx_hat)
     elif name == "fixed_angle":  # TN D-6461's onboard rule (handlers/fixed_angle.py)
         out.update(fixed_angle_correction(ctx, e))
         dv = np.array(out.pop("dv_km_s"))

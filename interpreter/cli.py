@@ -2,6 +2,7 @@
 
 Exit status: 0 success; 1 the input has errors (diagnostics printed); 2 usage error;
 3 the run finished with status "failed" (a numerical failure, reported in summary.json);
+4 consistency mode: covariance mode and the Monte Carlo disagree (the verdict "disagree");
 70 an internal error (a bug in mis: the message says so, without a traceback unless
 MIS_DEBUG=1).
 """
@@ -25,6 +26,8 @@ app = typer.Typer(add_completion=False, no_args_is_help=True, pretty_exceptions_
                   help="mis: mission scenarios for lunar and interplanetary mission analysis.")
 
 EXIT_OK, EXIT_INPUT, EXIT_USAGE, EXIT_FAILED, EXIT_INTERNAL = 0, 1, 2, 3, 70
+EXIT_DISAGREE = 4
+CONSISTENCY_SAMPLES = 400  # consistency mode's default: enough to resolve 15 % on a sigma (issue 14)
 DEFAULT_EXAMPLE = "translunar_coast"
 
 
@@ -33,6 +36,7 @@ class Mode(str, Enum):
     covariance = "covariance"
     simulate = "simulate"
     montecarlo = "montecarlo"
+    consistency = "consistency"
 
 
 class Format(str, Enum):
@@ -102,7 +106,8 @@ def run(
     oem: Annotated[bool, typer.Option("--oem", help="Also write OUT/run.oem (CCSDS OEM, UTC).")] = False,
     seed: Annotated[int | None, typer.Option(min=0, help="simulate, montecarlo: the seed (default: the "
                                                          "montecarlo block's, else 0).")] = None,
-    samples: Annotated[int | None, typer.Option(help="montecarlo: the number of samples.")] = None,
+    samples: Annotated[int | None, typer.Option(help="montecarlo, consistency: the number of samples "
+                                                     "(consistency: default 400).")] = None,
     workers: Annotated[int | None, typer.Option(help="montecarlo: local worker processes.")] = None,
     scheduler: Annotated[str | None, typer.Option(help="montecarlo: a Dask scheduler address.")] = None,
     resume: Annotated[bool, typer.Option("--resume", help="montecarlo: run only the samples missing "
@@ -138,7 +143,7 @@ def run(
 
     from mis.interpreter.runner import unsupported
 
-    refused = unsupported(scenario, run_mode)
+    refused = _unsupported(unsupported, scenario, run_mode)
     if refused:
         _print_diagnostics(refused, checked.source)
         raise typer.Exit(EXIT_INPUT)
@@ -149,7 +154,11 @@ def run(
 
     mc_block = scenario.montecarlo
     seed = seed if seed is not None else (mc_block.seed if mc_block else 0)
-    if run_mode == "montecarlo":
+    if run_mode == "consistency":
+        result = _montecarlo(scenario, out_dir, samples if samples is not None else CONSISTENCY_SAMPLES, seed,
+                             workers if workers is not None else (mc_block.workers if mc_block else None),
+                             scheduler, resume, consistency=True)
+    elif run_mode == "montecarlo":
         result = _montecarlo(scenario, out_dir, samples if samples is not None else (mc_block.samples if mc_block else 100),
                              seed, workers if workers is not None else (mc_block.workers if mc_block else None),
                              scheduler, resume)
@@ -158,8 +167,14 @@ def run(
             result = execute(scenario, run_mode, out_dir, [progress], seed=seed)
     _products(out_dir, plots, oem)  # of a failed run too: they show where it failed
     if result.status == "ok":
+        if result.consistency is not None:
+            from mis.interpreter.consistency import table
+
+            typer.echo(table(result.consistency))
         _err(f"{scenario.mission.title}: {run_mode} run ok, {len(result.events)} events; "
              f"wrote {out_dir / 'run.mcap'} and {out_dir / 'summary.json'}")
+        if result.consistency is not None and result.consistency["verdict"] == "disagree":
+            raise typer.Exit(EXIT_DISAGREE)
         return
     f = result.failure or {}
     _err(f"{file}: run failed at {f.get('event')} ({f.get('utc')}): {f.get('message')}")
@@ -167,8 +182,23 @@ def run(
     raise typer.Exit(EXIT_FAILED)
 
 
+def _unsupported(unsupported, scenario, mode: str) -> list[Diagnostic]:
+    """What the mode cannot run; consistency mode runs covariance and Monte Carlo, so refuses what either
+    refuses (once)."""
+    if mode != "consistency":
+        return unsupported(scenario, mode)
+    out, seen = [], set()
+    for d in [*unsupported(scenario, "covariance"), *unsupported(scenario, "montecarlo")]:
+        key = (d.message.replace("covariance mode", "").replace("montecarlo mode", ""), str(d.span))
+        if key not in seen:
+            seen.add(key)
+            out.append(d)
+    return out
+
+
 def _montecarlo(scenario, out_dir: Path, samples: int, seed: int, workers: int | None, scheduler: str | None,
-                resume: bool):
+                resume: bool, consistency: bool = False):
+    from mis.interpreter.consistency import run_consistency
     from mis.interpreter.execute import run_montecarlo
     from mis.interpreter.montecarlo import MonteCarloError
 
@@ -176,8 +206,9 @@ def _montecarlo(scenario, out_dir: Path, samples: int, seed: int, workers: int |
         _err(f"error: --samples must be a positive number, not {samples}")
         raise typer.Exit(EXIT_USAGE)
     try:
-        return run_montecarlo(scenario, out_dir, samples=samples, seed=seed, workers=workers,
-                              scheduler=scheduler, resume=resume)
+        runner = run_consistency if consistency else run_montecarlo
+        return runner(scenario, out_dir, samples=samples, seed=seed, workers=workers, scheduler=scheduler,
+                      resume=resume)
     except MonteCarloError as e:
         _err(f"error: {e}")
         raise typer.Exit(EXIT_INPUT) from None

@@ -60,6 +60,7 @@ class RunResult:
     navigation: dict[str, Any] | None = None  # covariance mode: the measurements processed
     simulation: dict[str, Any] | None = None  # simulate mode: the sample's consistency and errors
     montecarlo: dict[str, Any] | None = None  # montecarlo mode: the statistics of the samples
+    consistency: dict[str, Any] | None = None  # consistency mode: covariance mode against the samples
 
 
 def unsupported(s: Scenario, mode: str) -> list[Diagnostic]:

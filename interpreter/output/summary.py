@@ -54,4 +54,6 @@ class SummaryRecorder:
             summary["simulation"] = result.simulation
         if getattr(result, "montecarlo", None) is not None:
             summary["montecarlo"] = result.montecarlo
+        if getattr(result, "consistency", None) is not None:
+            summary["consistency"] = result.consistency
         self.path.write_text(json.dumps(_clean(summary), indent=2) + "\n", encoding="utf-8")

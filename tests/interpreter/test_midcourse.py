@@ -201,8 +201,46 @@ def test_target_errors_after_the_correction_match_w_plus(linear_samples):
         assert lo < ratio < hi, (q, ratio)
 
 
+EXECUTION = "execution { proportional 1 %; pointing 0.5 deg }"
+
+
+def test_simulated_2vbp_puts_the_estimate_on_the_aim_where_it_enters_the_soi():
+    """Truth: the targeted nominal's own B-plane at its SOI entry (covariance mode's `arrival`). After
+    a simulated 2VBP correction the sample's nominal (the estimate plus the commanded ΔV, (7.6)) meets
+    it where that trajectory itself enters the SOI, to the completion's 1 m; Γ δX̂ alone, with η at
+    the nominal's entry epoch, missed it by kilometres (the free arrival time moves the entry, the
+    osculating B-plane drifts, and a 2-3 m/s correction has a second-order miss). The sample's actual
+    trajectory is reported beside it (`bplane_actual`, `bplane_error` = actual − nominal)."""
+    events = LINEAR.format(extra="") + "\npredict arrival at soi_entry(Moon)\nterminate at T0 + 80 h"
+    aim = event(run_text(events, "covariance"), "arrival")["bplane"]
+    for seed in range(3):
+        ev = event(run_text(events, "simulate", seed=seed), "arrival")
+        b, actual, error = ev["bplane"], ev["bplane_actual"], ev["bplane_error"]
+        assert abs(b["bdt_km"] - aim["bdt_km"]) < 0.01 and abs(b["bdr_km"] - aim["bdr_km"]) < 0.01, (seed, b, aim)
+        assert error["bdt_km"] == pytest.approx(actual["bdt_km"] - b["bdt_km"], abs=1e-9)
+        assert 0.0 < abs(error["bdt_km"]) < 5 * aim["sigma_bdt_km"]
+
+
+def test_execution_share_of_w_plus_matches_the_sampled_execution_target_errors():
+    """Q̃ against simulated samples, end to end: ε_ex = η [0; δΔV] (7.61) of each sample, δΔV drawn for
+    its own commanded correction, has the variance of W⁺'s execution share η diag(0, Q̃) ηᵀ (W⁺ with
+    the execution errors minus W⁺ without), B·T and B·R, within 3.5 standard errors of the sampled mean
+    of ε_ex² (heavy-tailed: |ΔV|² times the sources², about 15 % at 300 samples). Q̃ from QCOMP at
+    STEAP's statistical ΔV put the sampled second moment at 1.63x that share (docs/language.md)."""
+    events = LINEAR.format(extra=EXECUTION) + "\nterminate at T0 + 12 h + 1 min"
+    with_ex = event(run_text(events, "covariance"), "mc1")["target_covariance"]["after"]["sigma"]
+    without = event(run_text(LINEAR.format(extra="") + "\nterminate at T0 + 12 h + 1 min", "covariance"),
+                    "mc1")["target_covariance"]["after"]["sigma"]
+    samples = [event(run_text(events, "simulate", seed=k), "mc1") for k in range(SAMPLES)]
+    for q in ("bdt_km", "bdr_km"):
+        share = with_ex[q] ** 2 - without[q] ** 2
+        squares = np.array([s["target_errors"]["ex"][q] for s in samples]) ** 2  # ε_ex has zero mean
+        se = float(squares.std(ddof=1)) / np.sqrt(SAMPLES)
+        assert abs(float(squares.mean()) - share) < 3.5 * se, (q, float(squares.mean()) / share, se / share)
+
+
 def test_execution_errors_are_drawn_for_the_commanded_correction():
-    events = LINEAR.format(extra="execution { proportional 1 %; pointing 0.5 deg }") + "\nterminate at T0 + 12 h + 1 min"
+    events = LINEAR.format(extra=EXECUTION) + "\nterminate at T0 + 12 h + 1 min"
     mc1 = event(run_text(events, "simulate", seed=4), "mc1")
     ddv = np.array(mc1["execution_error_m_s"])
     assert 0 < np.linalg.norm(ddv) < 0.05 * mc1["dv_m_s"]  # 1 % and 0.5 deg of a few m/s: a few cm/s

@@ -12,6 +12,7 @@ from hypothesis import strategies as st
 from scipy.integrate import solve_ivp
 
 from mis.stdlib.bplane import (
+    sphere_crossing_projection,
     OBLIQUITY_J2000,
     bplane,
     bplane_jacobian,
@@ -289,3 +290,40 @@ def test_desired_b_handles_an_equatorial_asymptote():
         # here W = (0, sin i, cos i), B_hat = S x W = (0, -cos i, sin i), T = S x z = -y, R = S x T = -z
         assert (bt, br) == pytest.approx((b_mag * math.cos(math.radians(i_deg)),
                                           -b_mag * math.sin(math.radians(i_deg))), abs=1e-9)
+
+
+def test_sphere_crossing_projection_matches_the_perturbed_trajectorys_own_crossing():
+    """Π δx against the truth of the perturbed trajectory: integrated (two-body about the Moon plus a
+    constant perturbing acceleration, so that the osculating B-plane drifts) until it crosses the
+    sphere through the nominal's crossing point, its state there minus the nominal's. Second-order
+    agreement: halving δx quarters the difference."""
+    mu, accel = 4902.800076, np.array([3e-7, -2e-7, 1e-7])  # km^3/s^2, km/s^2 (the Earth's pull at the SOI)
+
+    def rhs(_, y):
+        return np.concatenate([y[3:], -mu * y[:3] / np.linalg.norm(y[:3]) ** 3 + accel])
+
+    x, _ = hyperbola(mu, 3000.0, 0.8, math.radians(116.5), 0.3, 1.1, -0.9)
+    radius = float(np.linalg.norm(x[:3]))
+    x_dot = rhs(0.0, x)
+    pi = sphere_crossing_projection(x, x_dot)
+    direction = np.array([20.0, -35.0, 15.0, 2e-3, 1e-3, -3e-3])
+
+    inward = float(x[:3] @ x[3:]) < 0.0
+
+    def crossing(dx):
+        def hit(_, y):
+            return np.linalg.norm(y[:3]) - radius
+
+        y0 = x + dx
+        outside = np.linalg.norm(y0[:3]) > radius
+        span = (0.0, 5000.0) if outside == inward else (0.0, -5000.0)  # toward the sphere
+        sol = solve_ivp(rhs, span, y0, events=hit, rtol=1e-12, atol=1e-9, dense_output=True)
+        return sol.sol(sol.t_events[0][0]) - x
+
+    errors = []
+    for scale in (1.0, 0.5):
+        dx = scale * direction
+        truth = crossing(dx)
+        errors.append(np.linalg.norm((truth - pi @ dx) / state_scales(x)))
+        assert abs(float(x[:3] @ (pi @ dx)[:3])) < 1e-9 * radius  # stays on the sphere
+    assert errors[0] < 1e-3 and 3.0 < errors[0] / errors[1] < 5.0

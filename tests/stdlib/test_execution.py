@@ -12,6 +12,7 @@ import pytest
 from mis.stdlib.execution import (
     ExecutionErrorModel,
     execution_error,
+    expected_qcomp,
     execution_moments,
     maestro_actual_dv,
     qcomp,
@@ -115,3 +116,35 @@ def test_a_dv_along_the_pole_or_zero_has_no_pointing_model():
         sensitivity(np.zeros(3))
     with pytest.raises(ValueError, match="distributions"):
         ExecutionErrorModel(distributions=("normal", "cauchy", "normal", "normal"))
+
+
+def _sampled_errors_of_random_corrections(mean, cov, model, n, seed):
+    """Execution errors of n corrections dv ~ N(mean, cov), each with its own sampled sources (7.21)."""
+    rng = np.random.default_rng(seed)
+    dv = mean + rng.multivariate_normal(np.zeros(3), cov, n)
+    g = np.array([sensitivity(d, model.pole) for d in dv])
+    return np.einsum("nij,nj->ni", g, sample_sources(model, rng, n))
+
+
+@pytest.mark.parametrize("mean", [np.zeros(3), DV])
+def test_expected_qcomp_matches_sampled_errors_of_a_random_correction(mean):
+    """Q~ of a correction that is itself random, dv ~ N(mean, S), against the second moment of sampled
+    errors (each sample: a dv, then its sources): uniform resolution, unequal pointing sigmas, a tilted
+    pole. STEAP's QCOMP at the one vector E[dv] (rho alpha, rho = E|dv|) is far off when S dominates."""
+    model = ExecutionErrorModel(0.01, 3e-5, math.radians(0.5), math.radians(0.3),
+                                ("normal", "uniform", "normal", "normal"), tuple(TILTED_POLE))
+    a = np.random.default_rng(3).standard_normal((3, 3))
+    cov = a @ a.T * 4e-6  # about 3 m/s per axis
+    n = 20_000
+    err = _sampled_errors_of_random_corrections(mean, cov, model, n, seed=11)
+    sampled = err.T @ err / n
+    q = expected_qcomp(mean, cov, model)
+    scale = np.sqrt(np.outer(np.diag(q), np.diag(q)))
+    assert np.max(np.abs(sampled - q) / scale) < 0.04  # 20000 samples: ~1 % standard error
+    # E|dv|^2 = tr S + |mean|^2, not (E|dv|)^2: the proportional part alone shows it exactly
+    k_only = ExecutionErrorModel(sigma_k=0.01)
+    assert np.allclose(expected_qcomp(mean, cov, k_only), 1e-4 * (cov + np.outer(mean, mean)), rtol=1e-10, atol=0)
+
+
+def test_expected_qcomp_of_a_certain_correction_is_qcomp():
+    assert np.allclose(expected_qcomp(DV, np.zeros((3, 3)), MODEL), qcomp(DV, MODEL), rtol=1e-12, atol=0)

@@ -12,7 +12,14 @@ import pytest
 
 from mis.stdlib.bplane import bplane, bplane_jacobian
 from mis.stdlib.conics import Elements, keplerian_to_cartesian
-from mis.stdlib.execution import ExecutionErrorModel, qcomp, sample_execution_errors
+from mis.stdlib.execution import (
+    ExecutionErrorModel,
+    expected_qcomp,
+    qcomp,
+    sample_execution_errors,
+    sample_sources,
+    sensitivity,
+)
 from mis.stdlib.guidance import (
     LinearPolicy,
     bplane_partials,
@@ -234,12 +241,35 @@ def test_erran_event_sizes_q_from_the_statistical_plus_the_update_dv():
     model = ExecutionErrorModel(0.01, 1e-4, 0.01, 0.01)
     dv_up = np.array([0.003, 0.0, 0.001])
     ev = erran_guidance(policy, p_k, p_c, model, dv_up)
-    assert np.allclose(ev.q_tilde, qcomp(ev.statistical.vector + dv_up, model))
+    assert np.allclose(ev.q_tilde, expected_qcomp(dv_up, ev.s, model))
     assert np.allclose(ev.w_minus, policy.eta @ p_c @ policy.eta.T)
     assert np.allclose(ev.w_plus, policy.eta @ ev.p_c @ policy.eta.T)
     assert np.trace(ev.w_plus) < np.trace(ev.w_minus)  # the correction shrinks the target dispersion
     at_injection = erran_guidance(policy, p_k, p_c, None)
     assert not np.any(at_injection.q_tilde) and np.array_equal(at_injection.p_c, p_k)
+
+
+def test_erran_q_tilde_is_the_second_moment_of_the_sampled_corrections_execution_errors():
+    """Q~ against simulated samples: commanded corrections Gamma dX^ with dX^ ~ N(0, P_C - P_K) (7.44)-(7.46),
+    each executed with errors drawn from the model (7.21); the sample second moment of the errors is Q~.
+    QCOMP at STEAP's single vector E[dV] (rho alpha) sizes the proportional and pointing errors by
+    (E|dV|)^2 and understates them (here by about 24 % in trace)."""
+    rng = np.random.default_rng(8)
+    policy = fta_policy(kepler_stm(MU, X0[:3], X0[3:], T_CA)[2])
+    p_k = random_spd(rng, [5.0] * 3 + [2e-4] * 3)
+    p_c = p_k + random_spd(rng, [40.0] * 3 + [2e-3] * 3)
+    model = ExecutionErrorModel(0.01, 3e-5, math.radians(0.5), math.radians(0.5),
+                                ("normal", "uniform", "normal", "normal"))
+    ev = erran_guidance(policy, p_k, p_c, model)
+    n = 20_000
+    dx_hat = rng.multivariate_normal(np.zeros(6), p_c - p_k, n)
+    g = np.array([sensitivity(d, model.pole) for d in dx_hat @ policy.gamma.T])
+    err = np.einsum("nij,nj->ni", g, sample_sources(model, rng, n))
+    sampled = err.T @ err / n
+    assert abs(np.trace(sampled) / np.trace(ev.q_tilde) - 1.0) < 0.03
+    assert np.max(np.abs(sampled - ev.q_tilde)) < 0.05 * np.max(np.diag(ev.q_tilde))
+    steap = qcomp(ev.statistical.vector, model)
+    assert np.trace(sampled) / np.trace(steap) > 1.15
 
 
 def test_generalized_update_reduces_to_7_13_for_unbiased_errors_and_shifts_the_mean():

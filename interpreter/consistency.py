@@ -118,13 +118,13 @@ def compare(samples: Sequence[Mapping[str, Any]], covariance_events: Sequence[Ma
                 checked = q in CHECKED_ACTUAL
                 note = "" if checked else ("not controlled by a free-time law: varies with each sample's "
                                            "re-targeted nominal, which P_C does not count")
-                row = _sigma_row(_values(ok, name, "bplane_actual", q), b.get(f"sigma_{q}"), TOLERANCE["bplane"],
-                                 checked, confidence, note)
+                row = _sigma_row(_values(ok, name, "bplane_actual", q), b.get(f"sigma_{q}"),
+                                 TOLERANCE["bplane"], checked, confidence, note)
                 if row is not None:
                     rows[f"bplane_actual.sigma_{q}"] = row
             for q in ERROR_QUANTITIES:
-                row = _sigma_row(_values(ok, name, "bplane_error", q), b.get(f"sigma_{q}"), TOLERANCE["bplane"],
-                                 True, confidence)
+                row = _sigma_row(_values(ok, name, "bplane_error", q), b.get(f"sigma_{q}"),
+                                 TOLERANCE["bplane"], True, confidence)
                 if row is not None:
                     rows[f"bplane_error.sigma_{q}"] = row
         rho, sig = ce.get("dv_stat_m_s"), ce.get("sigma_dv_m_s")
@@ -135,8 +135,8 @@ def compare(samples: Sequence[Mapping[str, Any]], covariance_events: Sequence[Ma
                                        TOLERANCE["dv"], True)
             rms_pred = math.sqrt(rho * rho + (sig or 0.0) ** 2)
             lo2, hi2 = mean_interval(dv * dv, confidence)
-            rows["dv_m_s.rms"] = _row(math.sqrt(float((dv * dv).mean())), rms_pred,
-                                      (math.sqrt(max(lo2, 0.0)) / rms_pred, math.sqrt(hi2) / rms_pred), dv.size,
+            ci = (math.sqrt(max(lo2, 0.0)) / rms_pred, math.sqrt(hi2) / rms_pred)
+            rows["dv_m_s.rms"] = _row(math.sqrt(float((dv * dv).mean())), rms_pred, ci, dv.size,
                                       TOLERANCE["dv"], True)
             row = _sigma_row(dv, sig, TOLERANCE["dv"], False, confidence,
                              "|dV| is not Gaussian: indicative only")
@@ -149,7 +149,8 @@ def compare(samples: Sequence[Mapping[str, Any]], covariance_events: Sequence[Ma
                else "agree" if verdicts else "nothing to compare")
     return {"samples": len(samples), "ok": len(ok), "confidence": confidence,
             "tolerance": {"bplane_sigma": TOLERANCE["bplane"], "dv": TOLERANCE["dv"]},
-            "verdict": overall, "counts": {v: verdicts.count(v) for v in sorted(set(verdicts))}, "events": events}
+            "verdict": overall, "counts": {v: verdicts.count(v) for v in sorted(set(verdicts))},
+            "events": events}
 
 
 def table(block: Mapping[str, Any]) -> str:
@@ -159,8 +160,8 @@ def table(block: Mapping[str, Any]) -> str:
     for name, rows in block["events"].items():
         for q, r in rows.items():
             lo, hi = r["ci"]
-            lines.append(f"{name:10s} {q:32s} {r['covariance']:12.5g} {r['montecarlo']:12.5g} {r['ratio']:7.3f} "
-                         f"[{lo:6.3f}, {hi:6.3f}]   {r['verdict']}")
+            lines.append(f"{name:10s} {q:32s} {r['covariance']:12.5g} {r['montecarlo']:12.5g} "
+                         f"{r['ratio']:7.3f} [{lo:6.3f}, {hi:6.3f}]   {r['verdict']}")
     counts = ", ".join(f"{k} {v}" for k, v in block["counts"].items())
     lines.append(f"verdict: {block['verdict']} ({counts}; {block['ok']} of {block['samples']} samples ok; "
                  f"tolerance {100 * block['tolerance']['bplane_sigma']:g} % on B-plane sigmas, "
@@ -180,7 +181,8 @@ def run_consistency(s: Any, out: Path, *, samples: int, seed: int, workers: int 
     out.mkdir(parents=True, exist_ok=True)
     mc = montecarlo(s, seed, samples, out, workers=workers, scheduler=scheduler, resume=resume)
     recs = [*(recorders or []), _Blocks(mc, seed, workers, scheduler),
-            McapRecorder(out / "run.mcap", s.mission.center, env=environment(s)), SummaryRecorder(out / "summary.json")]
+            McapRecorder(out / "run.mcap", s.mission.center, env=environment(s)),
+            SummaryRecorder(out / "summary.json")]
     result = run(s, "covariance", None, recs)
     result.mode = "consistency"
     return result
@@ -206,7 +208,8 @@ class _Blocks:
         if result.status != "ok":
             return
         mc = self.mc
-        block = statistics.montecarlo_summary(mc.results, self.seed, covariance_summary={"events": result.events})
+        block = statistics.montecarlo_summary(mc.results, self.seed,
+                                              covariance_summary={"events": result.events})
         block.update(store=str(mc.store), elapsed_s=mc.elapsed_s, samples_per_s=mc.rate, workers=self.workers,
                      scheduler=self.scheduler, reused=mc.reused)
         result.montecarlo = block

@@ -72,8 +72,8 @@ def probe_simulations(events: list[dict[str, Any]]) -> dict[str, Any]:
             for name, stop in probe_stops(events).items() if "simulation" in stop}
 
 
-KEEP = ("name", "kind", "et", "utc", "dv_m_s", "dv_km_s", "fuel_kg", "burn_s", "mass_kg", "bplane", "bplane_actual",
-        "bplane_error", "elements", "target_errors", "skipped", "perilune")
+KEEP = ("name", "kind", "et", "utc", "dv_m_s", "dv_km_s", "fuel_kg", "burn_s", "mass_kg", "bplane",
+        "bplane_actual", "bplane_error", "elements", "target_errors", "skipped", "perilune")
 
 
 def _compact(e: dict[str, Any]) -> dict[str, Any]:

@@ -8,8 +8,9 @@ What a sample result holds (the executor's contract, interpreter/montecarlo.py)
 as in summary.json), "final": {...}}``, where an EVENT may have
 
 - ``dv_m_s``, ``fuel_kg``, ``burn_s``: numbers;
-- ``bplane``: ``{"bdt_km", "bdr_km", "ltof_s", "c3_km2_s2", "v_inf_km_s"}`` as in summary.json; likewise
-  ``bplane_actual`` (a simulated prediction: the actual trajectory's) and ``bplane_error`` (actual − nominal);
+- ``bplane``: ``{"bdt_km", "bdr_km", "ltof_s", "c3_km2_s2", "v_inf_km_s"}`` as in summary.json;
+  likewise ``bplane_actual`` (a simulated prediction: the actual trajectory's) and ``bplane_error``
+  (actual − nominal);
 - ``target_errors``: ``{GROUP: {QUANTITY: number}}``, e.g. ``{"nav": {"bdt_km": .., "bdr_km": ..},
   "ex": {...}, "tot": {...}}`` (STEAP's ε_nav, ε_ex, ε_tot); a flat ``{QUANTITY: number}`` is the group
   ``"total"``.

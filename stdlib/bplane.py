@@ -299,6 +299,6 @@ def sphere_crossing_projection(x_rel, x_rel_dot) -> np.ndarray:
     r_hat = _unit(x[:3], "the crossing position")
     radial_rate = float(r_hat @ x[3:6])
     if abs(radial_rate) <= 1e-12 * float(np.linalg.norm(x[3:6])):
-        raise ValueError("the trajectory grazes the sphere (r_hat . v = 0): the crossing epoch is not defined")
+        raise ValueError("the trajectory grazes the sphere (r_hat . v = 0): no crossing epoch")
     g = np.concatenate([r_hat, np.zeros(3)])
     return np.eye(6) - np.outer(np.asarray(x_rel_dot, dtype=float)[:6], g) / radial_rate

@@ -229,7 +229,7 @@ def handle_predict(ctx: RunContext, node: Node) -> dict[str, Any]:
     if record is None:
         out["note"] = f"the motion relative to {body} is not hyperbolic: no B-plane"
     crossing = _sphere_crossing(e)
-    if ctx.sample is not None and record is not None:  # simulate: the actual trajectory where it reaches the event
+    if ctx.sample is not None and record is not None:  # simulate: the actual trajectory, where it gets there
         flown = _actual_record(ctx, e, body, et, crossing)
         if flown is not None:
             out["bplane_actual"] = flown
@@ -267,7 +267,8 @@ def _sphere_crossing(e: PredictEvent) -> bool:
             and when.altitude is None and when.offset == 0.0)
 
 
-def _actual_record(ctx: RunContext, e: PredictEvent, body: str, et: float, crossing: bool) -> dict[str, Any] | None:
+def _actual_record(ctx: RunContext, e: PredictEvent, body: str, et: float,
+                   crossing: bool) -> dict[str, Any] | None:
     """The B-plane of the sample's actual state (the actual world's dynamics from now), at the epoch of
     the prediction, or, for a sphere crossing, where the actual trajectory itself crosses the sphere
     (Newton on |r| − R along the actual propagator)."""

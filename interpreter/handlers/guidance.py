@@ -164,7 +164,9 @@ def _targets(ctx: RunContext, e: MidcourseEvent, kind: str, x_ref: np.ndarray) -
     entry epoch, the pole fixed at the reference's); 3VBP (B·T, B·R, t_SI) as VARADA differences it."""
     v, prop, t = ctx.vehicle, ctx.propagator, e.target
     if kind == "3vbp":
-        body_state = lambda b, tt: np.zeros(6) if b == prop.center else ctx.env.state(b, prop.center, tt)  # noqa: E731
+        def body_state(b: str, tt: float) -> np.ndarray:
+            return np.zeros(6) if b == prop.center else ctx.env.state(b, prop.center, tt)
+
         return guidance.soi_targets(prop, v.et, t.body, max_duration=ctx.scenario.mission.max_duration,
                                     mu=ctx.env.gm(t.body), soi=ctx.env.soi(t.body),
                                     pole=_pole(ctx, t, v.et, e.pole), body_state=body_state)
@@ -186,14 +188,15 @@ def _targets(ctx: RunContext, e: MidcourseEvent, kind: str, x_ref: np.ndarray) -
     return at_entry
 
 
-def _completed(ctx: RunContext, e: MidcourseEvent, kind: str, policy: guidance.LinearPolicy, x_ref: np.ndarray,
-               x_hat: np.ndarray) -> tuple[np.ndarray, dict[str, Any]]:
-    """SIMUL's commanded correction: ΔV̂ = Γ δX̂ (7.24), completed by Newton steps u ← u − η₂⁺ (τ(X̂ + u) − τ(X_ref))
-    until the estimate's trajectory meets the reference's target values nonlinearly. To first order it is
-    Γ δX̂, which covariance mode's statistics assume; the completion removes the second-order miss a
-    large correction leaves (RAE-B's 5-11 m/s mc1: B·T ≈ −2.5e-5 km/s² δt², δt the free arrival-time shift,
-    26 km mean), which no later linear correction would see, since each re-targets to the trajectory
-    before it (7.6). A completion that does not converge keeps the linear ΔV̂ and says so."""
+def _completed(ctx: RunContext, e: MidcourseEvent, kind: str, policy: guidance.LinearPolicy,
+               x_ref: np.ndarray, x_hat: np.ndarray) -> tuple[np.ndarray, dict[str, Any]]:
+    """SIMUL's commanded correction: ΔV̂ = Γ δX̂ (7.24), completed by Newton steps
+    u ← u − η₂⁺ (τ(X̂ + u) − τ(X_ref)) until the estimate's trajectory meets the reference's target
+    values nonlinearly. To first order it is Γ δX̂, which covariance mode's statistics assume; the
+    completion removes the second-order miss a large correction leaves (RAE-B's 5-11 m/s mc1:
+    B·T ≈ −2.5e-5 km/s² δt², δt the free arrival-time shift, 26 km mean), which no later linear
+    correction would see, since each re-targets to the trajectory before it (7.6). A completion that
+    does not converge keeps the linear ΔV̂ and says so."""
     dv = policy.dv(x_hat - x_ref)
     if not np.any(dv):
         return dv, {"iterations": 0, "miss": 0.0, "converged": True}
@@ -208,7 +211,8 @@ def _completed(ctx: RunContext, e: MidcourseEvent, kind: str, policy: guidance.L
             r = tau(x_hat + kick) - goal
             miss = float(np.max(np.abs(r)))
             if miss <= COMPLETION_TOL[kind]:
-                return u, {"iterations": k, "miss": miss, "converged": True, "linear_dv_m_s": float(np.linalg.norm(dv) * 1e3)}
+                return u, {"iterations": k, "miss": miss, "converged": True,
+                           "linear_dv_m_s": float(np.linalg.norm(dv) * 1e3)}
             u = u - pinv @ r
     except (PropagationError, ValueError, Failure, np.linalg.LinAlgError) as exc:
         return dv, {"iterations": 0, "converged": False, "reason": f"{exc}"}
@@ -241,7 +245,8 @@ def handle_midcourse(ctx: RunContext, node: Node) -> dict[str, Any]:
         dv = np.zeros(3)
         if sample is not None:
             dx_hat = sample.reference_deviations(v.x)[1]
-            dv, out["completion"] = _completed(ctx, e, kind, policy, v.x - sample.offset, v.x - sample.offset + dx_hat)
+            x_ref = v.x - sample.offset  # the targeted reference (SampleLayer.offset)
+            dv, out["completion"] = _completed(ctx, e, kind, policy, x_ref, x_ref + dx_hat)
     elif name == "fixed_angle":  # TN D-6461's onboard rule (handlers/fixed_angle.py)
         out.update(fixed_angle_correction(ctx, e))
         dv = np.array(out.pop("dv_km_s"))

@@ -216,7 +216,8 @@ def test_simulated_2vbp_puts_the_estimate_on_the_aim_where_it_enters_the_soi():
     for seed in range(3):
         ev = event(run_text(events, "simulate", seed=seed), "arrival")
         b, actual, error = ev["bplane"], ev["bplane_actual"], ev["bplane_error"]
-        assert abs(b["bdt_km"] - aim["bdt_km"]) < 0.01 and abs(b["bdr_km"] - aim["bdr_km"]) < 0.01, (seed, b, aim)
+        assert abs(b["bdt_km"] - aim["bdt_km"]) < 0.01, (seed, b, aim)
+        assert abs(b["bdr_km"] - aim["bdr_km"]) < 0.01, (seed, b, aim)
         assert error["bdt_km"] == pytest.approx(actual["bdt_km"] - b["bdt_km"], abs=1e-9)
         assert 0.0 < abs(error["bdt_km"]) < 5 * aim["sigma_bdt_km"]
 

@@ -12,7 +12,6 @@ from hypothesis import strategies as st
 from scipy.integrate import solve_ivp
 
 from mis.stdlib.bplane import (
-    sphere_crossing_projection,
     OBLIQUITY_J2000,
     bplane,
     bplane_jacobian,
@@ -20,6 +19,7 @@ from mis.stdlib.bplane import (
     ecliptic_pole_icrf,
     impact_inclination,
     linear_bplane,
+    sphere_crossing_projection,
 )
 from mis.stdlib.conics import Elements, keplerian_to_cartesian, true_to_hyperbolic
 

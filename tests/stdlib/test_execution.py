@@ -12,8 +12,8 @@ import pytest
 from mis.stdlib.execution import (
     ExecutionErrorModel,
     execution_error,
-    expected_qcomp,
     execution_moments,
+    expected_qcomp,
     maestro_actual_dv,
     qcomp,
     sample_execution_errors,
@@ -143,7 +143,8 @@ def test_expected_qcomp_matches_sampled_errors_of_a_random_correction(mean):
     assert np.max(np.abs(sampled - q) / scale) < 0.04  # 20000 samples: ~1 % standard error
     # E|dv|^2 = tr S + |mean|^2, not (E|dv|)^2: the proportional part alone shows it exactly
     k_only = ExecutionErrorModel(sigma_k=0.01)
-    assert np.allclose(expected_qcomp(mean, cov, k_only), 1e-4 * (cov + np.outer(mean, mean)), rtol=1e-10, atol=0)
+    exact = 1e-4 * (cov + np.outer(mean, mean))
+    assert np.allclose(expected_qcomp(mean, cov, k_only), exact, rtol=1e-10, atol=0)
 
 
 def test_expected_qcomp_of_a_certain_correction_is_qcomp():

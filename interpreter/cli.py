@@ -187,12 +187,15 @@ def _unsupported(unsupported, scenario, mode: str) -> list[Diagnostic]:
     refuses (once)."""
     if mode != "consistency":
         return unsupported(scenario, mode)
+    import dataclasses
+
     out, seen = [], set()
     for d in [*unsupported(scenario, "covariance"), *unsupported(scenario, "montecarlo")]:
-        key = (d.message.replace("covariance mode", "").replace("montecarlo mode", ""), str(d.span))
-        if key not in seen:
-            seen.add(key)
-            out.append(d)
+        message = d.message.replace("covariance mode needs", "consistency mode needs").replace(
+            "montecarlo mode needs", "consistency mode needs")
+        if (message, str(d.span)) not in seen:
+            seen.add((message, str(d.span)))
+            out.append(dataclasses.replace(d, message=message))
     return out
 
 

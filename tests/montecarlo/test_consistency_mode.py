@@ -95,9 +95,9 @@ def test_consistency_mode_needs_the_initial_covariance(tmp_path):
     path = tmp_path / "c.mis"
     path.write_text(SCENARIO.replace("  covariance diag(1 km, 1 km, 1 km, 1 m/s, 1 m/s, 1 m/s)\n", ""))
     r = mis("run", str(path), "--mode", "consistency", "--out", str(tmp_path / "out"))
-    assert r.returncode == 1 and "needs the initial covariance of 'injection'" in r.stderr
+    assert r.returncode == 1 and "consistency mode needs the initial covariance of 'injection'" in r.stderr
     assert r.stderr.count("needs the initial covariance") == 1 and "Traceback" not in r.stderr
-    assert "c.mis:7:" in r.stderr
+    assert "c.mis:8:1: error:" in r.stderr
 
 
 def _flown(path: Path) -> str:

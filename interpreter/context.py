@@ -188,4 +188,7 @@ def crossing_projection(ctx: RunContext, body: str, et: float, x: np.ndarray) ->
     ahead, behind = (prop.propagate(et, x, et + s * h).x1 for s in (1.0, -1.0))
     rel = lambda t, y: ctx.shift(y, t, prop.center, body)  # noqa: E731
     rate = (rel(et + h, ahead) - rel(et - h, behind)) / (2.0 * h)
-    return bplane.sphere_crossing_projection(rel(et, x), rate)
+    try:
+        return bplane.sphere_crossing_projection(rel(et, x), rate)
+    except ValueError as exc:
+        raise Failure(f"at the sphere of {body}: {exc}", et) from None

@@ -2,7 +2,8 @@
 DIR/samples.duckdb), for the plots, the report and the OEM export, which never see the runner.
 
 The Monte Carlo samples reach the plots as `Run.samples`: `{"samples": N, "events": {NAME:
-{"bplane": [[bdt_km, bdr_km], ...], "dv_m_s": [...]}}}`, over the samples with status "ok"
+{"bplane": [[bdt_km, bdr_km], ...], "dv_m_s": [...]}}}`, over the samples with status "ok" (the
+B-plane of a sample's actual trajectory, `bplane_actual`, where a simulated prediction reports it)
 (either list absent where the event has no B-plane or ΔV), read from the executor's store
 (interpreter/montecarlo.py: one JSON result per sample, with its events as in summary.json).
 """
@@ -149,7 +150,7 @@ def _read_samples(folder: Path) -> dict[str, Any]:
         items = listed.items() if isinstance(listed, dict) else ((e.get("name"), e) for e in listed)
         for name, e in items:
             entry = events.setdefault(str(name), {})
-            b = e.get("bplane") or {}
+            b = e.get("bplane_actual") or e.get("bplane") or {}  # the flown B-plane where a sample has it
             if b.get("bdt_km") is not None and b.get("bdr_km") is not None:
                 entry.setdefault("bplane", []).append([b["bdt_km"], b["bdr_km"]])
             if e.get("dv_m_s") is not None:

@@ -3,6 +3,7 @@
 Exit status: 0 success; 1 the input has errors (diagnostics printed); 2 usage error;
 3 the run finished with status "failed" (a numerical failure, reported in summary.json);
 4 a simulate run finished with status "diverged" (its filter diverged: a warning names the epoch);
+5 consistency mode: covariance mode and the Monte Carlo disagree (the verdict "disagree");
 70 an internal error (a bug in mis: the message says so, without a traceback unless
 MIS_DEBUG=1).
 """
@@ -26,6 +27,8 @@ app = typer.Typer(add_completion=False, no_args_is_help=True, pretty_exceptions_
                   help="mis: mission scenarios for lunar and interplanetary mission analysis.")
 
 EXIT_OK, EXIT_INPUT, EXIT_USAGE, EXIT_FAILED, EXIT_DIVERGED, EXIT_INTERNAL = 0, 1, 2, 3, 4, 70
+EXIT_DISAGREE = 5
+CONSISTENCY_SAMPLES = 400  # consistency mode's default: enough to resolve 15 % on a sigma (issue 14)
 DEFAULT_EXAMPLE = "translunar_coast"
 
 
@@ -34,6 +37,7 @@ class Mode(str, Enum):
     covariance = "covariance"
     simulate = "simulate"
     montecarlo = "montecarlo"
+    consistency = "consistency"
 
 
 class Format(str, Enum):
@@ -108,7 +112,8 @@ def run(
     oem: Annotated[bool, typer.Option("--oem", help="Also write OUT/run.oem (CCSDS OEM, UTC).")] = False,
     seed: Annotated[int | None, typer.Option(min=0, help="simulate, montecarlo: the seed (default: the "
                                                          "montecarlo block's, else 0).")] = None,
-    samples: Annotated[int | None, typer.Option(help="montecarlo: the number of samples.")] = None,
+    samples: Annotated[int | None, typer.Option(help="montecarlo, consistency: the number of samples "
+                                                     "(consistency: default 400).")] = None,
     workers: Annotated[int | None, typer.Option(help="montecarlo: local worker processes.")] = None,
     scheduler: Annotated[str | None, typer.Option(help="montecarlo: a Dask scheduler address.")] = None,
     resume: Annotated[bool, typer.Option("--resume", help="montecarlo: run only the samples missing "
@@ -126,6 +131,45 @@ def run(
         if not available():
             _err(f"error: {INSTALL_HINT}")
             raise typer.Exit(EXIT_USAGE)
+    file = _scenario_file(file, example)
+    checked = check_file(file, allow_read or ())
+    _print_diagnostics(checked.diagnostics, checked.source)
+    if not checked.ok:
+        raise typer.Exit(EXIT_INPUT)
+    scenario = checked.loaded.scenario
+    run_mode = mode.value if mode is not None else scenario.mission.mode
+
+    from mis.interpreter.run.runner import skip_warnings, unsupported
+
+    refused = _unsupported(unsupported, scenario, run_mode)
+    if refused:
+        _print_diagnostics(refused, checked.source)
+        raise typer.Exit(EXIT_INPUT)
+    _print_diagnostics(skip_warnings(scenario, run_mode), checked.source)  # up front: what the run passes over
+    out_dir = out or Path("out") / file.name.removesuffix(".json").removesuffix(".mis")
+
+    from mis.interpreter.run.execute import run as execute
+    from mis.interpreter.run.progress import ProgressRecorder
+
+    mc_block = scenario.montecarlo
+    seed = seed if seed is not None else (mc_block.seed if mc_block else 0)
+    if run_mode == "consistency":
+        result = _montecarlo(scenario, out_dir, samples if samples is not None else CONSISTENCY_SAMPLES, seed,
+                             workers if workers is not None else (mc_block.workers if mc_block else None),
+                             scheduler, resume, consistency=True)
+    elif run_mode == "montecarlo":
+        result = _montecarlo(scenario, out_dir, samples if samples is not None else (mc_block.samples if mc_block else 100),
+                             seed, workers if workers is not None else (mc_block.workers if mc_block else None),
+                             scheduler, resume, force_workers)
+    else:
+        with ProgressRecorder(scenario) as progress:
+            result = execute(scenario, run_mode, out_dir, [progress], seed=seed)
+    _products(out_dir, plots, oem)  # of a failed run too: they show where it failed
+    _report(result, scenario.mission.title, run_mode, file, out_dir)
+
+
+def _scenario_file(file: Path | None, example: str | None) -> Path:
+    """The file to run: FILE, or a shipped scenario by name (--example; the default example)."""
     if file is not None and example is not None:
         _err("error: give a FILE or --example, not both")
         raise typer.Exit(EXIT_USAGE)
@@ -138,45 +182,27 @@ def run(
         file = found[name]
         if example is None:
             _err(f"no FILE given: running the shipped example '{name}' ({file})")
-    checked = check_file(file, allow_read or ())
-    _print_diagnostics(checked.diagnostics, checked.source)
-    if not checked.ok:
-        raise typer.Exit(EXIT_INPUT)
-    scenario = checked.loaded.scenario
-    run_mode = mode.value if mode is not None else scenario.mission.mode
+    return file
 
-    from mis.interpreter.run.runner import skip_warnings, unsupported
 
-    refused = unsupported(scenario, run_mode)
-    if refused:
-        _print_diagnostics(refused, checked.source)
-        raise typer.Exit(EXIT_INPUT)
-    _print_diagnostics(skip_warnings(scenario, run_mode), checked.source)  # up front: what the run passes over
-    out_dir = out or Path("out") / file.name.removesuffix(".json").removesuffix(".mis")
-
-    from mis.interpreter.run.execute import run as execute
-    from mis.interpreter.run.progress import ProgressRecorder
-
-    mc_block = scenario.montecarlo
-    seed = seed if seed is not None else (mc_block.seed if mc_block else 0)
-    if run_mode == "montecarlo":
-        result = _montecarlo(scenario, out_dir, samples if samples is not None else (mc_block.samples if mc_block else 100),
-                             seed, workers if workers is not None else (mc_block.workers if mc_block else None),
-                             scheduler, resume, force_workers)
-    else:
-        with ProgressRecorder(scenario) as progress:
-            result = execute(scenario, run_mode, out_dir, [progress], seed=seed)
-    _products(out_dir, plots, oem)  # of a failed run too: they show where it failed
+def _report(result, title: str, run_mode: str, file: Path, out_dir: Path) -> None:
+    """What a finished run says on the terminal, and its exit status."""
     for w in result.warnings:
         if w.get("code") != "skipped":  # those were said up front, positioned
             _err(f"{file}: warning: {w['message']}")
     if result.status == "diverged":
-        _err(f"{scenario.mission.title}: {run_mode} run diverged, {len(result.events)} events; "
+        _err(f"{title}: {run_mode} run diverged, {len(result.events)} events; "
              f"wrote {out_dir / 'run.mcap'} and {out_dir / 'summary.json'} (status \"diverged\")")
         raise typer.Exit(EXIT_DIVERGED)
     if result.status == "ok":
-        _err(f"{scenario.mission.title}: {run_mode} run ok, {len(result.events)} events; "
+        if result.consistency is not None:
+            from mis.interpreter.montecarlo.consistency import table
+
+            typer.echo(table(result.consistency))
+        _err(f"{title}: {run_mode} run ok, {len(result.events)} events; "
              f"wrote {out_dir / 'run.mcap'} and {out_dir / 'summary.json'}")
+        if result.consistency is not None and result.consistency["verdict"] == "disagree":
+            raise typer.Exit(EXIT_DISAGREE)
         return
     f = result.failure or {}
     _err(f"{file}: run failed at {f.get('event')} ({f.get('utc')}): {f.get('message')}")
@@ -184,11 +210,29 @@ def run(
     raise typer.Exit(EXIT_FAILED)
 
 
+def _unsupported(unsupported, scenario, mode: str) -> list[Diagnostic]:
+    """What the mode cannot run; consistency mode runs covariance and Monte Carlo, so refuses what either
+    refuses (once)."""
+    if mode != "consistency":
+        return unsupported(scenario, mode)
+    import dataclasses
+
+    out, seen = [], set()
+    for d in [*unsupported(scenario, "covariance"), *unsupported(scenario, "montecarlo")]:
+        message = d.message.replace("covariance mode needs", "consistency mode needs").replace(
+            "montecarlo mode needs", "consistency mode needs")
+        if (message, str(d.span)) not in seen:
+            seen.add((message, str(d.span)))
+            out.append(dataclasses.replace(d, message=message))
+    return out
+
+
 def _montecarlo(scenario, out_dir: Path, samples: int, seed: int, workers: int | None, scheduler: str | None,
-                resume: bool, force_workers: bool = False):
-    from mis.interpreter.run.execute import run_montecarlo
+                resume: bool, force_workers: bool = False, consistency: bool = False):
     from mis.interpreter.frontend.guards import MAX_SAMPLES
+    from mis.interpreter.montecarlo.consistency import run_consistency
     from mis.interpreter.montecarlo.executor import MonteCarloError, default_workers
+    from mis.interpreter.run.execute import run_montecarlo
 
     if samples <= 0:
         _err(f"error: --samples must be a positive number, not {samples}")
@@ -203,8 +247,9 @@ def _montecarlo(scenario, out_dir: Path, samples: int, seed: int, workers: int |
              f"(--force-workers starts {workers})")
         workers = cores
     try:
-        return run_montecarlo(scenario, out_dir, samples=samples, seed=seed, workers=workers,
-                              scheduler=scheduler, resume=resume)
+        runner = run_consistency if consistency else run_montecarlo
+        return runner(scenario, out_dir, samples=samples, seed=seed, workers=workers, scheduler=scheduler,
+                      resume=resume)
     except MonteCarloError as e:
         _err(f"error: {e}")
         raise typer.Exit(EXIT_INPUT) from None

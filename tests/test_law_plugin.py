@@ -2,7 +2,8 @@
 module and named by MIS_PLUGINS) is seen everywhere a built-in law is: `mis check` (with its
 parameter bounds), the JSON Schema, the language server's completion and hover, and a run.
 Truth for the run: the built-in `fta` law of the same simulated sample, scaled by the gain (the
-estimate at the midcourse is the same, so the partial correction is exactly gain x FTA's)."""
+estimate at the midcourse is the same, so the partial correction is exactly gain x FTA's linear
+Γ δX̂, before fta's nonlinear completion)."""
 
 from __future__ import annotations
 
@@ -66,7 +67,8 @@ def test_a_run_of_the_new_law_commands_gain_times_fta(plugin, tmp_path):
         summary = json.loads((tmp_path / name / "summary.json").read_text())
         mc1 = next(e for e in summary["events"] if e["name"] == "mc1")
         assert mc1["law"] == ("partial_fta" if name == "partial" else "fta")
-        dv[name] = mc1["dv_computed_m_s"]
+        # fta's linear Γ δX̂ before its nonlinear completion (what partial_fta scales)
+        dv[name] = mc1["dv_computed_m_s"] if name == "partial" else mc1["completion"]["linear_dv_m_s"]
     assert dv["fta"] > 1.0  # a real correction of the injection error
     assert dv["partial"] == pytest.approx(0.5 * dv["fta"], rel=1e-12)
 

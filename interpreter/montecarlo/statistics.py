@@ -14,6 +14,8 @@ as in summary.json), "final": {...}}``, where an EVENT may have
   ``bplane_error`` (estimated − actual) alike;
 - ``elements``, ``estimated_elements``, ``elements_error``: osculating elements of the actual
   trajectory, of the estimate, and their difference (``a_km``, ``e``, ``i_deg``, ``rp_km``, ...);
+- ``bplane_actual`` (a simulated prediction at a sphere crossing: the actual trajectory's B-plane at
+  its own crossing) and ``bplane_delivery_error`` (that minus the sample's nominal's);
 - ``target_errors``: ``{GROUP: {QUANTITY: number}}``, e.g. ``{"nav": {"bdt_km": .., "bdr_km": ..},
   "ex": {...}, "tot": {...}}`` (STEAP's ε_nav, ε_ex, ε_tot); a flat ``{QUANTITY: number}`` is the group
   ``"total"``.
@@ -38,6 +40,9 @@ from typing import Any
 import numpy as np
 
 BPLANE_EXTRAS = ("ltof_s", "c3_km2_s2", "v_inf_km_s")
+# a simulated prediction's B-plane: of the nominal (in SIMUL the estimate's trajectory), of the actual
+# trajectory, and the actual's error from the nominal (what covariance mode's P_C describes)
+BPLANE_KEYS = ("bplane", "bplane_actual", "bplane_error")
 SCALARS = ("dv_m_s", "fuel_kg", "burn_s")
 # STEAP §6.4: the residual-ratio intervals, [lower, upper)
 RATIO_EDGES = (-math.inf, -2.5, -1.5, -0.5, 0.5, 1.5, 2.5, math.inf)
@@ -224,7 +229,7 @@ def event_statistics(results: Sequence[Mapping[str, Any]]) -> dict[str, dict[str
             stats = describe(e.get(q) for e in events)
             if stats is not None:
                 entry[q] = stats
-        for key in ("bplane", "estimated_bplane", "bplane_error"):
+        for key in BPLANE_KEYS:
             bplane = _bplane_statistics([e[key] for e in events if isinstance(e.get(key), Mapping)])
             if bplane is not None:
                 entry[key] = bplane
@@ -397,7 +402,9 @@ def compare_with_covariance(block: Mapping[str, Any], covariance_summary: Mappin
     """Monte Carlo σ over covariance mode's predicted σ, event by event, where both exist: the B-plane
     (sigma_bdt_km, sigma_bdr_km, sigma_ltof_s, sigma_c3_km2_s2) of the actual trajectories against the
     control covariance's (`bplane.*`) and of the estimation error against the knowledge covariance's
-    (`bplane_error.*`), the ΔV magnitude (sigma_dv_m_s), each
+    (`bplane_error.*`), the ΔV magnitude (sigma_dv_m_s), and of a simulated prediction's actual
+    arrival at its own crossing and its delivery error from the nominal (`bplane_actual.*`,
+    `bplane_delivery_error.*`) against the knowledge covariance's, the ΔV magnitude (sigma_dv_m_s), each
     target-error group's σ (covariance events carrying target_errors: {GROUP: {"sigma": {Q: σ}}}), and
     the mean |ΔV| over the Hoffman–Young statistical ΔV (dv_stat_m_s).
 
@@ -424,6 +431,16 @@ def compare_with_covariance(block: Mapping[str, Any], covariance_summary: Mappin
                     c = _sigma_comparison(mb.get(key), predicted.get(key), mb.get("n", 0), confidence)
                     if c is not None:
                         entry[f"{mc_key}.{key}"] = c
+            # a simulated prediction at a crossing: the actual arrival at its own crossing and its
+            # delivery error from the sample's nominal, against the knowledge covariance
+            for bkey in ("bplane_actual", "bplane_delivery_error"):
+                mb = mc.get(bkey)
+                if not isinstance(mb, Mapping):
+                    continue
+                for key in ("sigma_bdt_km", "sigma_bdr_km", "sigma_ltof_s", "sigma_c3_km2_s2"):
+                    c = _sigma_comparison(mb.get(key), cb.get(key), mb.get("n", 0), confidence)
+                    if c is not None:
+                        entry[f"{bkey}.{key}"] = c
         dv = mc.get("dv_m_s")
         if isinstance(dv, Mapping):
             c = _sigma_comparison(dv.get("sigma"), ce.get("sigma_dv_m_s"), dv.get("n", 0), confidence)

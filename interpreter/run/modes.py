@@ -51,6 +51,11 @@ class NominalMode:
         """δX̂, the estimated deviation from the targeted nominal x; None without a filter in the loop."""
         return None
 
+    def reference(self, x: np.ndarray) -> np.ndarray:
+        """The targeted reference the nominal x is a re-centring of (SampleLayer.offset): x itself
+        outside a sample."""
+        return x
+
     @property
     def rng(self) -> np.random.Generator | None:
         """The sample's generator (measurement noise, execution errors); None outside a sample."""
@@ -152,6 +157,9 @@ class SampleMode(CovarianceMode):
 
     def estimated_deviation(self, x: np.ndarray) -> np.ndarray | None:
         return self.sample.reference_deviations(x)[1]
+
+    def reference(self, x: np.ndarray) -> np.ndarray:
+        return x - self.sample.offset
 
     @property
     def rng(self) -> np.random.Generator | None:

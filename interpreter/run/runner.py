@@ -60,6 +60,7 @@ class RunResult:
     simulation: dict[str, Any] | None = None  # simulate mode: the sample's consistency and errors
     montecarlo: dict[str, Any] | None = None  # montecarlo mode: the statistics of the samples
     warnings: list[dict[str, Any]] = field(default_factory=list)  # {"message", "et", "utc"}: results to heed
+    consistency: dict[str, Any] | None = None  # consistency mode: covariance mode against the samples
 
 
 def unsupported(s: Scenario, mode: str) -> list[Diagnostic]:
@@ -257,7 +258,11 @@ class Runner:
 
     def _move(self, v: Vehicle, arc: Arc, t: float) -> None:
         """The vehicle to epoch t along the arc; the covariance layer along with it."""
-        nav = self.ctx.strategy.covariance()
+        nav, sample = self.ctx.strategy.covariance(), self.ctx.strategy.sample
+        reference = None  # the targeted reference X_ref = X̃ − offset, flown (not linearised) beside X̃
+        if sample is not None and np.any(sample.offset) and t != v.et:
+            ref_arc = self.ctx.propagator.propagate(v.et, v.x - sample.offset, t)
+            reference = ref_arc.x1 if ref_arc.t1 == t else None
         if nav is not None and t != v.et:
             stm = arc.stm if t == arc.t1 else self.ctx.propagator.propagate(v.et, v.x, t, stm=True).stm
             phi_a = nav.advance(v.et, v.x, t, stm)
@@ -268,6 +273,8 @@ class Runner:
                     raise Failure(str(e), e.et, e.event) from None
         v.x = arc.state(t) if t != arc.t1 else arc.x1
         v.et = t
+        if reference is not None:
+            sample.offset = v.x - reference
         if nav is not None:
             for r in self.recorders:
                 r.covariance(v.name, nav.record(t))

@@ -88,6 +88,7 @@ class Request(Protocol):
     def retro(self) -> Any: ...  # stdlib.insertion.SolidRetro of the law's `motor`
     def policy(self) -> Any: ...  # the equivalent linear policy about the nominal (Γ, η)
     def estimated_deviation(self) -> Any: ...  # δX̂ from the targeted nominal, None outside a sample
+    def completed(self) -> tuple[Any, dict | None]: ...  # Γ δX̂ completed nonlinearly (SIMUL), its report
     def initial(self) -> tuple[str, float, Any, Any]: ...  # (name, epoch, state, 6x6 covariance | None)
     def changed_velocity_between(self, t0: float, t1: float) -> list[str]: ...  # impulsive events run
     def star(self, name: str) -> Any: ...  # unit vector (ICRF) of a declared star

@@ -12,8 +12,7 @@ PLUGIN = declare(
 
 
 def solve(request: Request) -> Solution:
-    """ΔV̂ = Γ δX̂ (STEAP (7.24)) of the estimated deviation from the targeted nominal: zero on the nominal."""
-    import numpy as np
-
-    dx_hat = request.estimated_deviation()
-    return Solution(np.zeros(3) if dx_hat is None else request.policy().dv(dx_hat))
+    """ΔV̂ = Γ δX̂ (STEAP (7.24)) of the estimated deviation from the targeted nominal, completed
+    nonlinearly in a simulated sample (Request.completed); zero on the nominal."""
+    dv, completion = request.completed()
+    return Solution(dv, report={} if completion is None else {"completion": completion})

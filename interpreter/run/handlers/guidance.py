@@ -25,16 +25,16 @@ import numpy as np
 from mis.interpreter.frontend.graph import Node
 from mis.interpreter.frontend.model.scenario import MidcourseEvent, Target
 from mis.interpreter.navigation.simulation import execution_model
-from mis.interpreter.run.context import Failure, RunContext, vehicle_elements
+from mis.interpreter.run.context import Failure, RunContext, crossing_projection, vehicle_elements
 from mis.interpreter.run.handlers.basic import initial_state
 from mis.interpreter.run.handlers.burns import apply_impulse, engine_isp, engine_model, schedule_burn
 from mis.interpreter.run.handlers.targeting import static_time
 from mis.stdlib import aimpoint, bplane, catalog, estimation, frames, guidance, guidance_laws, laws, reports
-from mis.stdlib.execution import qcomp, sample_execution_errors
+from mis.stdlib.execution import qcomp
 from mis.stdlib.guidance_laws import LawFailure
 from mis.stdlib.insertion import SolidRetro
 from mis.stdlib.measurements import star_direction
-from mis.stdlib.propagators.base import EventSpec
+from mis.stdlib.propagators.base import EventSpec, PropagationError
 
 # kinds whose events change the velocity (a law that back-propagates across one would be wrong)
 IMPULSIVE = ("maneuver", "midcourse", "burn", "targeting", "trim")
@@ -114,6 +114,17 @@ class LawRequest:
     def estimated_deviation(self) -> np.ndarray | None:
         return self.ctx.strategy.estimated_deviation(self.ctx.vehicle.x)
 
+    def completed(self) -> tuple[np.ndarray, dict[str, Any] | None]:
+        """The linear correction Γ δX̂ of the equivalent policy, completed by Newton steps until the
+        estimate's trajectory meets the reference's targets nonlinearly (`_completed`); zero, and no
+        report, on the nominal."""
+        dx_hat = self.estimated_deviation()
+        if dx_hat is None:
+            return np.zeros(3), None
+        x_ref = self.ctx.strategy.reference(self.ctx.vehicle.x)
+        kind = catalog.spec("law", self.params.plugin).equivalent
+        return _completed(self.ctx, self.e, kind, self.policy(), x_ref, x_ref + dx_hat)
+
     def initial(self) -> tuple[str, float, np.ndarray, np.ndarray | None]:
         """The latest initial state of the vehicle before the midcourse (its injection)."""
         ctx = self.ctx
@@ -160,12 +171,78 @@ def linear_policy(ctx: RunContext, e: MidcourseEvent, kind: str, x: np.ndarray) 
     if kind == "fta":
         return guidance.fta_policy(arc.stm)
     m = guidance.bplane_partials(rel, ctx.env.gm(t.body), _pole(ctx, t, arc.t1, e.pole), "exact")
+    # the B-plane where the deviated trajectory enters the sphere, not at the nominal's entry epoch:
+    # 2VBP leaves the arrival time free, and the osculating B-plane drifts along the approach
+    m = m @ crossing_projection(ctx, t.body, arc.t1, arc.x1)
     return guidance.two_vbp_policy(m, arc.stm)
 
 
 def equivalent_policy(ctx: RunContext, e: MidcourseEvent, x: np.ndarray) -> guidance.LinearPolicy:
     """The linear policy of the event's law (its `equivalent`) about the state x."""
     return linear_policy(ctx, e, catalog.spec("law", e.law.plugin).equivalent, x)
+
+
+COMPLETION_TOL = {"fta": 1e-3, "2vbp": 1e-3, "3vbp": 1e-3}  # km (and s for t_SI): the nonlinear miss left
+COMPLETION_STEPS = 6
+
+
+def _targets(ctx: RunContext, e: MidcourseEvent, kind: str, x_ref: np.ndarray) -> Any:
+    """τ(x) of the policy from the event's epoch, nonlinearly: FTA the position relative to the body at
+    the reference's closest-approach epoch; 2VBP (B·T, B·R) where the trajectory enters the SOI (its own
+    entry epoch, the pole fixed at the reference's); 3VBP (B·T, B·R, t_SI) as VARADA differences it."""
+    v, prop, t = ctx.vehicle, ctx.propagator, e.target
+    if kind == "3vbp":
+        return guidance.soi_targets(prop, v.et, t.body, max_duration=ctx.scenario.mission.max_duration,
+                                    mu=ctx.env.gm(t.body), soi=ctx.env.soi(t.body),
+                                    pole=_pole(ctx, t, v.et, e.pole), body_state=ctx.body_state)
+    arc, _ = _arrival(ctx, e, kind, x_ref)
+    t_ref = arc.t1
+    if kind == "fta":
+        def at_ca(x: np.ndarray) -> np.ndarray:
+            end = prop.propagate(v.et, x, t_ref)
+            if end.stopped_by is not None and end.t1 != t_ref:
+                raise PropagationError(f"impact on {end.stopped_by.spec.body}", end.t1)
+            return ctx.shift(end.x1, t_ref, prop.center, t.body)[:3]
+        return at_ca
+    k = _pole(ctx, t, t_ref, e.pole)
+
+    def at_entry(x: np.ndarray) -> np.ndarray:
+        a, rel = _arrival(ctx, e, kind, x)
+        b = bplane.bplane(rel, ctx.env.gm(t.body), k)
+        return np.array([b.b_dot_t, b.b_dot_r])
+    return at_entry
+
+
+def _completed(ctx: RunContext, e: MidcourseEvent, kind: str, policy: guidance.LinearPolicy,
+               x_ref: np.ndarray, x_hat: np.ndarray) -> tuple[np.ndarray, dict[str, Any]]:
+    """SIMUL's commanded correction: ΔV̂ = Γ δX̂ (7.24), completed by Newton steps
+    u ← u − η₂⁺ (τ(X̂ + u) − τ(X_ref)) until the estimate's trajectory meets the reference's target
+    values nonlinearly. To first order it is Γ δX̂, which covariance mode's statistics assume; the
+    completion removes the second-order miss a large correction leaves (RAE-B's 5-11 m/s mc1:
+    B·T ≈ −2.5e-5 km/s² δt², δt the free arrival-time shift, 26 km mean), which no later linear
+    correction would see, since each re-targets to the trajectory before it (7.6). A completion that
+    does not converge keeps the linear ΔV̂ and says so."""
+    dv = policy.dv(x_hat - x_ref)
+    if not np.any(dv):
+        return dv, {"iterations": 0, "miss": 0.0, "converged": True}
+    tau = _targets(ctx, e, kind, x_ref)
+    eta2 = policy.eta[:, 3:6]
+    pinv = np.linalg.inv(eta2) if eta2.shape[0] == 3 else eta2.T @ np.linalg.inv(eta2 @ eta2.T)
+    try:
+        goal = tau(x_ref)
+        u, miss = dv.copy(), math.inf
+        for k in range(COMPLETION_STEPS + 1):
+            kick = np.concatenate([np.zeros(3), u])
+            r = tau(x_hat + kick) - goal
+            miss = float(np.max(np.abs(r)))
+            if miss <= COMPLETION_TOL[kind]:
+                return u, {"iterations": k, "miss": miss, "converged": True,
+                           "linear_dv_m_s": float(np.linalg.norm(dv) * 1e3)}
+            u = u - pinv @ r
+    except (PropagationError, ValueError, Failure, np.linalg.LinAlgError) as exc:
+        return dv, {"iterations": 0, "converged": False, "reason": f"{exc}"}
+    return dv, {"iterations": COMPLETION_STEPS, "miss": miss, "converged": False,
+                "reason": "the Newton completion did not meet the tolerance; the linear correction is flown"}
 
 
 def _arrival(ctx: RunContext, e: MidcourseEvent, kind: str, x: np.ndarray, stm: bool = False) -> tuple[Any, np.ndarray]:

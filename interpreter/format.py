@@ -99,6 +99,7 @@ def formatted(text: str) -> tuple[str, list[Diagnostic]]:
     doc = syntax.parse(text)
     if doc.diagnostics:
         return text, list(doc.diagnostics)
+    given, text = text, syntax.readable(text)  # a byte-order mark goes; a lone '\r' is a newline
     toks = [t for t in lex(text) if t.kind not in ("ws", "cont")]
     newline = "\r\n" if "\r\n" in text else "\n"
     unary = {n.span.start for n in _nodes(doc.items) if isinstance(n, syntax.Neg)}
@@ -121,7 +122,7 @@ def formatted(text: str) -> tuple[str, list[Diagnostic]]:
         or _shape(check.items) != _shape(doc.items)
         or [c.text.rstrip() for c in check.comments] != [c.text.rstrip() for c in doc.comments]
     ):
-        return text, [
+        return given, [
             Diagnostic(
                 "the formatter would change the meaning of this file, so it is left as it is "
                 "(this is a bug in mis)",

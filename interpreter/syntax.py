@@ -469,6 +469,8 @@ class _Driver:
                 self.depth = 0  # brackets never span a block boundary
             elif tok.type == "_NL" and self.depth > 0 and not skipping:
                 continue
+            elif tok.type == "_NL" and not skipping and self.last is not None and self.last.type == "_NL":
+                continue  # `sep: sep _NL` is left-recursive: a run of newlines would nest one tree level each
             if skipping:
                 if tok.type == "LBRACE":
                     skipped_braces += 1
@@ -542,7 +544,36 @@ class _Driver:
             tree = self.state.feed_token(end, True)
         except UnexpectedInput:
             return []
-        return _Build().transform(tree) if isinstance(tree, Tree) else []
+        if not isinstance(tree, Tree):
+            return []
+        too_deep = _too_deep(tree)
+        if too_deep is not None:
+            self.diagnostics.append(Diagnostic(
+                f"nesting deeper than {MAX_NESTING} levels (blocks, brackets, calls, signs and + or - in a row)",
+                too_deep, code="syntax", hints=("name an inner part with a declaration, or split the expression",)))
+            return []
+        return _Build().transform(tree)
+
+
+# How deep blocks, lists, calls and operators may nest. Every later stage (the tree builder, the
+# lowering, the formatter, the language server) walks the tree recursively, so the parser refuses
+# deeper input rather than let it overflow the stack; real scenarios nest fewer than ten levels.
+MAX_NESTING = 100
+_NESTING_RULES = frozenset({"block", "list", "call", "add", "sub", "neg", "compare", "ramp"})
+
+
+def _too_deep(tree: Tree) -> Span | None:
+    """The span of the first node nested more than MAX_NESTING levels deep, found without
+    recursion (the LALR parser builds trees of any depth; only the walks after it recurse)."""
+    stack: list[tuple[Tree, int]] = [(tree, 0)]
+    while stack:
+        node, level = stack.pop()
+        if node.data in _NESTING_RULES:
+            level += 1
+            if level > MAX_NESTING:
+                return _meta_span(node.meta)
+        stack.extend((c, level) for c in node.children if isinstance(c, Tree))
+    return None
 
 
 @dataclass(frozen=True, slots=True)
@@ -581,6 +612,18 @@ def _collect_comments(text: str) -> list[Comment]:
             col += 1
         i += 1
     return out
+
+
+def readable(text: str) -> str:
+    """The text as the parser reads it: a leading byte-order mark as a space and a lone '\r' (an
+    old Mac line ending, which LSP also counts as a line break) as '\n'. Each replacement keeps
+    the length, so offsets and columns are those of the text as given."""
+    if text.startswith("\ufeff"):
+        text = " " + text[1:]
+    return _LONE_CR.sub("\n", text) if "\r" in text else text
+
+
+_LONE_CR = re.compile(r"\r(?!\n)")
 
 
 def parse(text: str) -> Document:
@@ -628,6 +671,7 @@ def parse_chunks(text: str, cache: ChunkCache | None = None) -> tuple[Document, 
         span = Span(1, 1, 1, 1, 0, 0)
         return Document([], [], [Diagnostic("this is a binary file, not a .mis scenario", span, code="binary")],
                         text), {}
+    text = readable(text)
     old = cache or {}
     new: ChunkCache = {}
     starts = boundaries(text)

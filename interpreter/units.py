@@ -75,6 +75,10 @@ DIMENSIONS: dict[str, tuple[Dimension, str]] = {
     "area_to_mass": ((2, 0, -1, 0), "m^2/kg"),
 }
 
+# The largest power a unit atom may carry (km^3/s^2 needs 3): larger ones are typing mistakes,
+# and would overflow the conversion factor (AU^300) or the integer parser (a 4301-digit power).
+MAX_POWER = 9
+
 _UNIT_RE = re.compile(r"([A-Za-z%]+)(?:\^(-?\d+))?")
 
 
@@ -102,10 +106,15 @@ def parse_unit(text: str) -> Unit:
         if m is None or m.group(1) not in _ATOMS:
             raise UnitError(f"unknown unit '{part}'")
         f, d = _ATOMS[m.group(1)]
-        power = sign * int(m.group(2) or 1)
+        exponent = m.group(2) or "1"
+        if len(exponent.lstrip("-")) > 2 or abs(int(exponent)) > MAX_POWER:
+            raise UnitError(f"the power of '{m.group(1)}' is too large: a unit's power is at most {MAX_POWER}")
+        power = sign * int(exponent)
         factor *= f**power
         for i in range(4):
             dim[i] += d[i] * power
+    if not (math.isfinite(factor) and factor > 0.0):
+        raise UnitError(f"'{text}' is too large or too small to convert to km, s, kg, rad")
     return Unit(text, factor, (dim[0], dim[1], dim[2], dim[3]))
 
 

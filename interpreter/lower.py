@@ -9,6 +9,7 @@ of values; everything else is pydantic's (interpreter/load.py maps its errors to
 
 from __future__ import annotations
 
+import math
 import re
 import types
 from collections.abc import Sequence
@@ -147,10 +148,21 @@ def _discriminator(cls: type[MisModel]) -> str | None:
 
 def _number(v: st.Value) -> float:
     if isinstance(v, st.Number):
-        return v.value
+        return _finite(v.value, v)
     if isinstance(v, st.Neg):
         return -_number(v.operand)
     raise _Bad(f"expected a number, not {_describe(v)}", _span(v))
+
+
+def _finite(x: float, v: st.Value) -> float:
+    """`x` if it is a finite float: 1e309 reads as infinity, which no quantity of a mission is."""
+    if not math.isfinite(x):
+        text = getattr(v, "text", None) or "this value"
+        if isinstance(v, st.Quantity) and isinstance(v.magnitude, st.Number):
+            text = f"{v.magnitude.text} {v.unit}"
+        raise _Bad(f"{text} is out of range: a number must be finite (below about 1.8e308 in km, s, kg, rad)",
+                   _span(v))
+    return x
 
 
 def _span(v: Any) -> Span | None:
@@ -170,8 +182,9 @@ def _quantity(v: st.Value, dim: str) -> float:
     if isinstance(v, st.Neg):
         return -_quantity(v.operand, dim)
     if isinstance(v, st.Quantity) and isinstance(v.magnitude, st.Number):
+        _finite(v.magnitude.value, v.magnitude)
         try:
-            return convert(v.magnitude.value, v.unit, dim)
+            return _finite(convert(v.magnitude.value, v.unit, dim), v)
         except UnitError as e:
             raise _Bad(str(e), v.unit_span) from None
     if isinstance(v, st.Number):
@@ -192,7 +205,7 @@ def _vector(v: st.Value, dim: str | None, size: int | None) -> list[float]:
             factor = convert(1.0, v.unit, dim)
         except UnitError as e:
             raise _Bad(str(e), v.unit_span) from None
-        return _sized([_number(x) * factor for x in v.magnitude.items], size, v)
+        return _sized([_finite(_number(x) * factor, x) for x in v.magnitude.items], size, v)
     if not isinstance(v, st.ListValue):
         raise _Bad(f"expected a list, not {_describe(v)}", _span(v))
     return _sized([_number(x) for x in v.items], size, v)
@@ -379,14 +392,20 @@ class Lowering:
         self.spans[path] = timing.span
         try:
             if timing.keyword == "cadence":
-                return {"start": time_spec(timing.start), "stop": time_spec(timing.stop),
+                return {"start": self._window_time(timing.start, path + ("start",)),
+                        "stop": self._window_time(timing.stop, path + ("stop",)),
                         "step": _quantity(timing.step, "duration")}
-            if isinstance(timing.expr, st.ListValue):
-                return {"times": [time_spec(t) for t in timing.expr.items]}
-            return {"times": [time_spec(timing.expr)]}
+            times = timing.expr.items if isinstance(timing.expr, st.ListValue) else (timing.expr,)
+            return {"times": [self._window_time(t, path + ("times", i)) for i, t in enumerate(times)]}
         except _Bad as bad:
             self.error(bad, path)
             return {}
+
+    def _window_time(self, v: st.Value | None, path: tuple) -> dict[str, Any]:
+        """One time of a schedule's window, with the spans of the names it refers to."""
+        if v is not None:
+            self.spans[path] = v.span
+        return time_spec(v, spans=self.spans, path=path)
 
     # -- models
     def model(self, cls: type[MisModel], args: Sequence[st.Arg], kwargs: Sequence[st.KeywordArg],
@@ -496,6 +515,10 @@ class Lowering:
                 raise _Bad(f"'{s.key}' takes one value; for a list write [a, b, ...]", _span(positional[1]))
             return self.value(positional[0], t)
         except _Bad as bad:
+            if bad.span is None:  # a value missing where the notation needs one (`epoch`, `t_ca {}`)
+                bad.span = s.key_span
+                if s.block is not None and not s.args:
+                    bad.message += f", not a block: write `{s.key} VALUE`"
             self.error(bad, path)
             return None
 
@@ -527,6 +550,7 @@ class Lowering:
             special = self._special(t, args, None)
             out[name] = special if special is not _NOT_SPECIAL else self.value(args[0], t)
         except _Bad as bad:
+            bad.span = bad.span or span
             self.error(bad, p)
 
     def _special(self, t: _Type, args: Sequence[st.Arg], block: st.Block | None) -> Any:

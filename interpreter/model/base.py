@@ -55,7 +55,7 @@ class Flag:
 class MisModel(BaseModel):
     """Base of every scenario-model node."""
 
-    model_config = ConfigDict(extra="forbid", frozen=True, populate_by_name=True)
+    model_config = ConfigDict(extra="forbid", frozen=True, populate_by_name=True, allow_inf_nan=False)
 
     # fields filled, in order, by a statement's positional arguments
     positional: ClassVar[tuple[str, ...]] = ()

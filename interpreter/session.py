@@ -6,6 +6,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from mis.interpreter import physical
 from mis.interpreter.diagnostics import Diagnostic, Source, has_errors
 from mis.interpreter.graph import EventGraph, build
 from mis.interpreter.load import Loaded, load_json, load_text
@@ -62,6 +63,7 @@ def finish(source: Source, loaded: Loaded) -> Checked:
         if found or scenario is not loaded.scenario:
             loaded = Loaded(scenario, [*loaded.diagnostics, *found], loaded.document)
             diags.extend(found)
+        diags.extend(physical.check(scenario))
         graph = build(scenario, scenario.mission.epoch.et)
         diags.extend(graph.diagnostics)
     diags.sort(key=lambda d: (d.span.line, d.span.column) if d.span else (0, 0))

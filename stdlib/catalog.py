@@ -12,6 +12,7 @@ name, values in mis units) and `env` the `stdlib.environment.Environment` of the
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from importlib import import_module
 from typing import Any
@@ -190,8 +191,9 @@ ESTIMATORS: tuple[PluginSpec, ...] = (
 )
 
 
-_ORBIT = (Param("orbit_radius", "length", "Radius of the circular orbit to reach after the retro."),
-          Param("orbit_inclination", "angle", "Its inclination to the target body's equator."),
+_ORBIT = (Param("orbit_radius", "length", "Radius of the circular orbit to reach after the retro.", gt=0.0),
+          Param("orbit_inclination", "angle", "Its inclination to the target body's equator (0 to 180 deg).",
+                ge=0.0, le=math.pi),
           Param("motor", "motor", "The fixed-impulse solid retro (with isp and propellant)."))
 
 

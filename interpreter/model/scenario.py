@@ -128,6 +128,14 @@ class Engine(MisModel):
     thrust: ForceProfile | None = Field(None, description="Thrust over burn time.")
     flow: FlowProfile | None = Field(None, description="Propellant mass flow over burn time.")
 
+    @field_validator("thrust", "flow")
+    @classmethod
+    def _ends_above_zero(cls, v: ForceProfile | FlowProfile | None, info: ValidationInfo) -> Any:
+        if v is not None and v.values[-1] <= 0.0:
+            raise ValueError(f"the {info.field_name} ends at 0: a burn is held at the profile's last value, "
+                             "so it would never end; give a last value above 0")
+        return v
+
 
 class Motor(MisModel):
     """A solid motor: a fixed impulse, burnt whole."""
@@ -374,7 +382,8 @@ class Target(MisModel):
     positional: ClassVar = ("body",)
     body: BodyName
     r_ca: Length | None = Field(None, gt=0, description="Radius of closest approach.")
-    inclination: Angle | None = Field(None, description="Inclination to the body's equator at arrival.")
+    inclination: Angle | None = Field(None, ge=0, le=math.pi, description="Inclination to the body's "
+                                      "equator at arrival (0 to 180 deg).")
     b_dot_t: Length | None = Field(None, description="B·T.")
     b_dot_r: Length | None = Field(None, description="B·R.")
     t_ca: TimeSpec | None = Field(None, description="Time of closest approach.")
@@ -564,9 +573,9 @@ class OrbitTarget(MisModel):
     shape: Literal["circular", "elliptic"] = "elliptic"
     center: BodyName = "Moon"
     radius: Length | None = Field(None, gt=0)
-    a: Length | None = None
-    e: float | None = Field(None, ge=0)
-    inclination: Angle | None = None
+    a: Length | None = Field(None, gt=0)
+    e: float | None = Field(None, ge=0, lt=1, description="Eccentricity (an orbit: below 1).")
+    inclination: Angle | None = Field(None, ge=0, le=math.pi, description="Inclination (0 to 180 deg).")
     raan: Angle | None = None
     argp: Angle | None = None
 

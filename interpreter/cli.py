@@ -309,14 +309,21 @@ def inspect_mcap(
     """Print an MCAP file's channels, message counts and time span."""
     from dataclasses import asdict
 
+    from mis.interpreter.output.files import incomplete
     from mis.interpreter.output.inspect import describe, inspect
 
+    unfinished = incomplete(file.parent)  # the folder's summary.json says the run never ended
     try:
         info = inspect(file)
     except ValueError as e:
-        _err(f"error: {e}")
+        _err(f"error: {e}" + (f"\n  = note: {unfinished}" if unfinished else ""))
         raise typer.Exit(EXIT_INPUT) from None
-    typer.echo(json.dumps(asdict(info), indent=2) if format is Format.json else describe(info))
+    if unfinished:
+        _err(f"warning: incomplete: {unfinished}")
+    if format is Format.json:
+        typer.echo(json.dumps({**asdict(info), "incomplete": unfinished is not None}, indent=2))
+    else:
+        typer.echo(describe(info) + ("\n  status:    incomplete (the run did not finish)" if unfinished else ""))
 
 
 class PlotFormat(str, Enum):

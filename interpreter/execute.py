@@ -13,6 +13,7 @@ from mis.interpreter.graph import EventGraph, build
 from mis.interpreter.handlers.zero_iterate import solve_initial_states
 from mis.interpreter.model.scenario import Scenario
 from mis.interpreter.navigation import CovarianceLayer
+from mis.interpreter.output import files
 from mis.interpreter.output.mcap_recorder import McapRecorder
 from mis.interpreter.output.summary import SummaryRecorder
 from mis.interpreter.runner import Recorder, Runner, RunResult
@@ -71,7 +72,7 @@ def run(s: Scenario, mode: str, out: Path | None, recorders: list[Recorder] | No
     vehicle = Vehicle(sc.name if sc else "spacecraft", t0, None, sc.mass if sc else None)
     recs = list(recorders or [])
     if out is not None:
-        out.mkdir(parents=True, exist_ok=True)
+        files.begin(out, s.mission.title, mode)  # summary.json says "running" until the run ends
         recs += [McapRecorder(out / "run.mcap", s.mission.center, env=env),
                  SummaryRecorder(out / "summary.json")]
     if solved is None:
@@ -108,7 +109,7 @@ def run_montecarlo(s: Scenario, out: Path, *, samples: int, seed: int, workers: 
     from mis.interpreter import statistics
     from mis.interpreter.mc_run import montecarlo
 
-    out.mkdir(parents=True, exist_ok=True)
+    files.begin(out, s.mission.title, "montecarlo")
     mc = montecarlo(s, seed, samples, out, workers=workers, scheduler=scheduler, resume=resume)
     has_covariance = any(e.kind == "initial" and e.covariance is not None for e in s.events)
     predicted = run(s, "covariance", None) if has_covariance else None

@@ -60,6 +60,7 @@ an existing store.
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import json
 import math
@@ -330,6 +331,11 @@ class SampleStore:
                                       f"{meta.get('seed')}, mode or options differ); "
                                       "run without resume to start again")
             return store
+        for own in (path, path.with_name(path.name + ".wal")):
+            if own.is_symlink():  # never write through a link planted in the output folder
+                if resume:
+                    raise MonteCarloError(f"{own} is a symbolic link; mis does not write through links")
+                own.unlink()
         try:
             if path.exists():  # a fresh run replaces the old store, unless another run holds it
                 _connect_store(duckdb, path).close()
@@ -524,8 +530,40 @@ def _pool_init(initializer: Initializer | None, job: Job) -> None:
     """Once per pool process: Ctrl-C is the parent's to handle (it lets running chunks finish), then the
     caller's initializer."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    _exit_with_parent()
     if initializer is not None:
         initializer(job)
+
+
+PR_SET_PDEATHSIG = 1  # linux/prctl.h
+
+
+def _exit_with_parent() -> None:
+    """A pool process ends when the process that started it dies (even by SIGKILL, which runs no
+    clean-up): on Linux the kernel sends it SIGKILL (prctl PR_SET_PDEATHSIG, prctl(2)); elsewhere a
+    watchdog thread polls the parent's pid. It also lets go of the parent's stdin and stdout, so a
+    pipe reading the parent's output ends when the parent does."""
+    import threading
+
+    parent = os.getppid()
+    if sys.platform.startswith("linux"):
+        import ctypes
+
+        with contextlib.suppress(OSError, AttributeError):
+            ctypes.CDLL(None, use_errno=True).prctl(PR_SET_PDEATHSIG, signal.SIGKILL, 0, 0, 0)
+    if os.getppid() != parent or parent == 1:  # the parent died before the signal was armed
+        os._exit(1)
+    null = os.open(os.devnull, os.O_RDWR)
+    for fd in (0, 1):
+        os.dup2(null, fd)
+    os.close(null)
+
+    def watch() -> None:
+        while os.getppid() == parent:
+            time.sleep(1.0)
+        os._exit(1)
+
+    threading.Thread(target=watch, name="mis-parent-watchdog", daemon=True).start()
 
 
 class _PoolBackend:

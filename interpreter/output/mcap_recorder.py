@@ -19,7 +19,7 @@ from typing import Any
 import numpy as np
 from mcap.writer import Writer
 
-from mis.interpreter.output import schemas
+from mis.interpreter.output import files, schemas
 from mis.interpreter.output.foxglove import DEFAULT_BODIES, FoxgloveRecorder
 from mis.stdlib.timescales import et_to_iso, et_to_unix_ns
 
@@ -29,7 +29,8 @@ class McapRecorder:
                  bodies: Iterable[str] = DEFAULT_BODIES):
         """`env` and `bodies` serve the Foxglove channels: the environment of the run (its body
         radii and ephemeris; by default DE421 and the standard constants) and the bodies to show."""
-        self._file = open(path, "wb")  # noqa: SIM115 - closed in finish()
+        self._atomic = files.AtomicFile(path)  # renamed to `path` in finish(): never a half-written run.mcap
+        self._file = self._atomic.file
         self._writer = Writer(self._file)
         self._writer.start(profile="", library="mis")
         self._center = center
@@ -100,4 +101,4 @@ class McapRecorder:
                 "scene_unit": "km",
             })
             self._writer.finish()
-            self._file.close()
+            self._atomic.commit()

@@ -27,6 +27,7 @@ from typing import Any
 import numpy as np
 
 from mis import __version__
+from mis.interpreter.output import files
 from mis.interpreter.output.run_data import Run, RunDataError
 from mis.stdlib.timescales import date_of_mjd, et_to_iso
 
@@ -119,5 +120,5 @@ def oem_text(run: Run, vehicle: str | None = None, time_system: str = "UTC", obj
 
 
 def write(run: Run, path: Path, **kw: Any) -> Path:
-    path.write_text(oem_text(run, **kw), encoding="ascii")
+    files.write_text(path, oem_text(run, **kw), encoding="ascii")
     return path

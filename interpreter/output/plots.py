@@ -25,7 +25,7 @@ from typing import Any
 
 import numpy as np
 
-from mis.interpreter.output import paths
+from mis.interpreter.output import files, paths
 from mis.interpreter.output.run_data import Run
 from mis.stdlib.bodies import BODIES, soi_radius
 
@@ -419,12 +419,18 @@ def figures(run: Run) -> list[Plot]:
 def write(run: Run, folder: Path, formats: tuple[str, ...] = FORMATS,
           on_plot: Callable[[Path], None] | None = None) -> list[Plot]:
     """Write every plot into `folder` (DIR/plots) as NAME.png and/or NAME.svg."""
-    folder.mkdir(parents=True, exist_ok=True)
+    files.safe_folder(folder)
     plots = figures(run)
     for p in plots:
         for fmt in formats:
             path = folder / f"{p.name}.{fmt}"
-            p.figure.savefig(path, format=fmt, dpi=DPI, metadata=_metadata(fmt))
+            out = files.AtomicFile(path)
+            try:
+                p.figure.savefig(out.file, format=fmt, dpi=DPI, metadata=_metadata(fmt))
+            except BaseException:
+                out.abort()
+                raise
+            out.commit()
             if on_plot is not None:
                 on_plot(path)
     return plots

@@ -14,6 +14,7 @@ import math
 from pathlib import Path
 from typing import Any
 
+from mis.interpreter.output import files
 from mis.interpreter.output.run_data import Run
 
 STYLE = """
@@ -246,7 +247,7 @@ def render(run: Run, plots: list[tuple[str, str, Path]] = ()) -> str:
 
 
 def write(run: Run, path: Path, plots: list[tuple[str, str, Path]] = ()) -> Path:
-    path.write_text(render(run, plots), encoding="utf-8")
+    files.write_text(path, render(run, plots))
     return path
 
 

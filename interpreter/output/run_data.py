@@ -18,6 +18,8 @@ import numpy as np
 from mcap.exceptions import McapError
 from mcap.reader import make_reader
 
+from mis.interpreter.output import files
+
 
 class RunDataError(ValueError):
     """The folder does not hold a readable run; the message is user-facing."""
@@ -126,6 +128,9 @@ def load(folder: Path) -> Run:
         summary = json.loads(summary_path.read_text(encoding="utf-8"))
     except (OSError, ValueError) as e:
         raise RunDataError(f"{summary_path} is not readable JSON ({e})") from None
+    unfinished = files.incomplete(folder)
+    if unfinished is not None:
+        raise RunDataError(unfinished)
     run = Run(folder, summary)
     if (folder / "run.mcap").is_file():
         _read_mcap(folder / "run.mcap", run)

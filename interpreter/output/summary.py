@@ -7,6 +7,8 @@ import math
 from pathlib import Path
 from typing import Any
 
+from mis.interpreter.output import files
+
 
 def _clean(value: Any) -> Any:
     """JSON-safe: NaN and infinities become null (the contract never carries NaN)."""
@@ -54,4 +56,4 @@ class SummaryRecorder:
             summary["simulation"] = result.simulation
         if getattr(result, "montecarlo", None) is not None:
             summary["montecarlo"] = result.montecarlo
-        self.path.write_text(json.dumps(_clean(summary), indent=2) + "\n", encoding="utf-8")
+        files.write_text(self.path, json.dumps(_clean(summary), indent=2) + "\n")  # replaces the "running" marker

@@ -558,7 +558,7 @@ class _Driver:
 # How deep blocks, lists, calls and operators may nest. Every later stage (the tree builder, the
 # lowering, the formatter, the language server) walks the tree recursively, so the parser refuses
 # deeper input rather than let it overflow the stack; real scenarios nest fewer than ten levels.
-MAX_NESTING = 100
+MAX_NESTING = 64
 _NESTING_RULES = frozenset({"block", "list", "call", "add", "sub", "neg", "compare", "ramp"})
 
 
@@ -671,7 +671,7 @@ def parse_chunks(text: str, cache: ChunkCache | None = None) -> tuple[Document, 
         span = Span(1, 1, 1, 1, 0, 0)
         return Document([], [], [Diagnostic("this is a binary file, not a .mis scenario", span, code="binary")],
                         text), {}
-    text = readable(text)
+    given, text = text, readable(text)
     old = cache or {}
     new: ChunkCache = {}
     starts = boundaries(text)
@@ -695,7 +695,7 @@ def parse_chunks(text: str, cache: ChunkCache | None = None) -> tuple[Document, 
         items.extend(here.items)
         comments.extend(here.comments)
         diagnostics.extend(here.diagnostics)
-    return Document(items, comments, diagnostics[:_Driver.MAX_ERRORS], text), new
+    return Document(items, comments, diagnostics[:_Driver.MAX_ERRORS], given), new
 
 
 _FIELDS: dict[type, tuple[str, ...]] = {}

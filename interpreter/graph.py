@@ -13,7 +13,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-from mis.interpreter.diagnostics import Diagnostic
+from mis.interpreter.diagnostics import Diagnostic, Span
 from mis.interpreter.model.scenario import EventBase, Scenario
 from mis.interpreter.model.types import TimeSpec
 from mis.stdlib.bodies import DE421_SPAN_JD
@@ -146,7 +146,7 @@ def _check_order(graph: EventGraph, s: Scenario, diags: list[Diagnostic]) -> Non
     initials = [n for n in nodes.values() if n.kind == "initial"]
     if not initials:
         diags.append(Diagnostic("there is no 'initial' event: the run needs an initial state",
-                                s.mission.span_of(), code="no-initial"))
+                                s.mission.span_of() or Span(1, 1, 1, 1), code="no-initial"))
         return
     start = min((n.et for n in initials if n.et is not None), default=None)
     terminates = [n for n in nodes.values() if n.kind == "terminate"]

@@ -7,6 +7,7 @@ every diagnostic found, positioned where the text allows.
 from __future__ import annotations
 
 import json
+import re
 from dataclasses import dataclass, field
 from typing import Any, get_args, get_origin
 
@@ -16,7 +17,7 @@ from mis.interpreter.diagnostics import Diagnostic, Span, has_errors, unknown_na
 from mis.interpreter.lower import Lowering
 from mis.interpreter.model.base import MisModel, Ref, attach_spans, ref_kind
 from mis.interpreter.model.scenario import Scenario
-from mis.interpreter.syntax import Document, parse
+from mis.interpreter.syntax import MAX_NESTING, Document, parse
 from mis.interpreter.units import parse_unit
 from mis.stdlib.bodies import BODY_NAMES
 
@@ -47,6 +48,9 @@ def load_text(text: str) -> Loaded:
 
 
 def load_json(text: str) -> Loaded:
+    deep = _too_deep_json(text)
+    if deep is not None:
+        return Loaded(None, [Diagnostic(f"nesting deeper than {MAX_NESTING} levels", deep, code="json")])
     try:
         data = json.loads(text)
     except json.JSONDecodeError as e:
@@ -57,6 +61,26 @@ def load_json(text: str) -> Loaded:
     diags: list[Diagnostic] = []
     scenario = _validate(data, _Where({}, set(), {}), diags)
     return Loaded(scenario, diags)
+
+
+_JSON_SCAN = re.compile(r'"(?:[^"\\]|\\.)*"|[\[{]|[\]}]')
+
+
+def _too_deep_json(text: str) -> Span | None:
+    """Where JSON nests more than MAX_NESTING levels (the text's own limit), found by a scan:
+    json.loads and the validation after it recurse, and would overflow the stack."""
+    depth = 0
+    for m in _JSON_SCAN.finditer(text):
+        c = m.group()[0]
+        if c in "[{":
+            depth += 1
+            if depth > MAX_NESTING:
+                line = text.count("\n", 0, m.start()) + 1
+                column = m.start() - (text.rfind("\n", 0, m.start()) + 1) + 1
+                return Span(line, column, line, column + 1, m.start(), m.start() + 1)
+        elif c in "]}":
+            depth -= 1
+    return None
 
 
 def _dedupe(diags: list[Diagnostic]) -> list[Diagnostic]:

@@ -185,3 +185,12 @@ def test_the_valid_inputs_run_end_to_end(tmp_path):
                        text=True, timeout=600)
     assert r.returncode == 0, r.stderr
     assert "nominal run ok, 3 events" in r.stderr
+
+
+def test_deeply_nested_json_is_a_positioned_error_not_a_recursion_error():
+    from mis.interpreter.load import load_json
+
+    text = '{"mission": {"title": "x"},\n "events": ' + "[" * 3000 + "]" * 3000 + "}"
+    (d,) = load_json(text).diagnostics
+    assert d.message == f"nesting deeper than {MAX_NESTING} levels"
+    assert (d.span.line, d.span.column) == (2, 12 + MAX_NESTING - 1)  # the 65th bracket: 2 levels before it

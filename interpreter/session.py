@@ -65,7 +65,9 @@ def finish(source: Source, loaded: Loaded) -> Checked:
             diags.extend(found)
         diags.extend(physical.check(scenario))
         graph = build(scenario, scenario.mission.epoch.et)
-        diags.extend(graph.diagnostics)
+        written = loaded.document is not None and any(i.keyword == "initial" for i in loaded.document.items)
+        # an initial event the file has but that was refused is reported where it is wrong, not as missing
+        diags.extend(d for d in graph.diagnostics if not (written and d.code == "no-initial"))
     diags.sort(key=lambda d: (d.span.line, d.span.column) if d.span else (0, 0))
     return Checked(source, loaded, graph, diags)
 

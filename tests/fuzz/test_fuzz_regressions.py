@@ -194,3 +194,9 @@ def test_deeply_nested_json_is_a_positioned_error_not_a_recursion_error():
     (d,) = load_json(text).diagnostics
     assert d.message == f"nesting deeper than {MAX_NESTING} levels"
     assert (d.span.line, d.span.column) == (2, 12 + MAX_NESTING - 1)  # the 65th bracket: 2 levels before it
+
+
+def test_a_refused_initial_event_is_reported_where_it_is_wrong_not_also_as_missing():
+    case = next(c for c in CASES if c.name == "covariance_not_semi_definite")
+    assert [d.code for d in check_text(case.text()).diagnostics] == ["invalid"]
+    assert "there is no 'initial' event" in check_text(TWO_BODY.replace("initial leo", "maneuver leo")).diagnostics[0].message

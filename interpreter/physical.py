@@ -29,12 +29,23 @@ def check(s: Scenario) -> list[Diagnostic]:
         if state is not None and getattr(state, "representation", None) == "lunar_zero_iterate":
             target = state.target
             if state.parking_radius <= radii["Earth"]:
-                out.append(_inside(state, "parking_radius", state.parking_radius, "Earth", radii["Earth"],
-                                   "the parking orbit"))
+                out.append(
+                    _inside(
+                        state,
+                        "parking_radius",
+                        state.parking_radius,
+                        "Earth",
+                        radii["Earth"],
+                        "the parking orbit",
+                    )
+                )
         if target is not None and target.r_ca is not None and target.body in radii:
             if target.r_ca <= radii[target.body]:
-                out.append(_inside(target, "r_ca", target.r_ca, target.body, radii[target.body],
-                                   "the closest approach"))
+                out.append(
+                    _inside(
+                        target, "r_ca", target.r_ca, target.body, radii[target.body], "the closest approach"
+                    )
+                )
         orbit = getattr(e, "orbit", None)
         if orbit is not None and orbit.center in radii:
             out.extend(_orbit(e.kind, orbit, radii[orbit.center]))
@@ -46,13 +57,25 @@ def _inside(node: MisModel, field: str, radius: float, body: str, surface: float
     """`field` (a radius) is at or below the body's surface; the fix reads it as an altitude."""
     span = node.span_of(field)
     meant = surface + radius
-    fixes = (Fix(f"write {field} {meant:.6g} km ({radius:.6g} km above the surface)", span,
-                 f"{field} {meant:.6g} km"),) if _is_statement(span, node, field) else ()
+    fixes = (
+        (
+            Fix(
+                f"write {field} {meant:.6g} km ({radius:.6g} km above the surface)",
+                span,
+                f"{field} {meant:.6g} km",
+            ),
+        )
+        if _is_statement(span, node, field)
+        else ()
+    )
     return Diagnostic(
         f"{field} {radius:.6g} km puts {what} inside {body}: a radius is measured from the body's centre; "
         f"the surface is at {surface:.6g} km",
-        span, code="inside-body",
-        hints=(f"for {radius:.6g} km above the surface, write {field} {meant:.6g} km",), fixes=fixes)
+        span,
+        code="inside-body",
+        hints=(f"for {radius:.6g} km above the surface, write {field} {meant:.6g} km",),
+        fixes=fixes,
+    )
 
 
 def _is_statement(span: Span | None, node: MisModel, field: str) -> bool:
@@ -70,10 +93,15 @@ def _orbit(kind: str, orbit: MisModel, surface: float) -> list[Diagnostic]:
     a, e = getattr(orbit, "a", None), getattr(orbit, "e", None)
     if a is not None and a * (1.0 - (e or 0.0)) <= surface:
         rp = a * (1.0 - (e or 0.0))
-        out.append(Diagnostic(
-            f"the {kind} orbit's periapsis a (1 - e) = {rp:.6g} km is inside {orbit.center} "  # type: ignore[attr-defined]
-            f"(radius {surface:.6g} km)", orbit.span_of("a"), code="inside-body",
-            hints=("a semi-major axis is measured from the body's centre, not its surface",)))
+        out.append(
+            Diagnostic(
+                f"the {kind} orbit's periapsis a (1 - e) = {rp:.6g} km is inside {orbit.center} "  # type: ignore[attr-defined]
+                f"(radius {surface:.6g} km)",
+                orbit.span_of("a"),
+                code="inside-body",
+                hints=("a semi-major axis is measured from the body's centre, not its surface",),
+            )
+        )
     return out
 
 
@@ -84,8 +112,13 @@ def _terminates(s: Scenario) -> list[Diagnostic]:
     for extra in ends[1:]:
         first = ends[0].span_of()
         span = extra.span_of()
-        out.append(Diagnostic(
-            f"a second 'terminate' event ('{extra.name}'); a run has one end", extra.span_of("name") or span,
-            code="second-terminate", hints=(f"the first is on line {first.line}",) if first else (),
-            fixes=(Fix(f"remove terminate '{extra.name}'", span, ""),) if span is not None else ()))
+        out.append(
+            Diagnostic(
+                f"a second 'terminate' event ('{extra.name}'); a run has one end",
+                extra.span_of("name") or span,
+                code="second-terminate",
+                hints=(f"the first is on line {first.line}",) if first else (),
+                fixes=(Fix(f"remove terminate '{extra.name}'", span, ""),) if span is not None else (),
+            )
+        )
     return out

@@ -35,7 +35,9 @@ class AtomicFile:
         self.path = Path(path)
         self.tmp = self.path.with_name(f".{self.path.name}.{os.getpid()}.tmp")
         # O_EXCL | O_NOFOLLOW: a fresh file, never one reached through a link planted at the name
-        flags = os.O_WRONLY | os.O_CREAT | os.O_EXCL | getattr(os, "O_NOFOLLOW", 0) | getattr(os, "O_BINARY", 0)
+        flags = (
+            os.O_WRONLY | os.O_CREAT | os.O_EXCL | getattr(os, "O_NOFOLLOW", 0) | getattr(os, "O_BINARY", 0)
+        )
         with contextlib.suppress(FileNotFoundError):
             self.tmp.unlink()  # this process's own leftover (a name carries its pid)
         self.file: IO[bytes] = os.fdopen(os.open(self.tmp, flags, 0o644), "wb")
@@ -86,8 +88,13 @@ def begin(folder: Path, scenario: str, mode: str) -> None:
     for name in PRODUCTS:
         with contextlib.suppress(FileNotFoundError):
             (folder / name).unlink()  # a link is removed, not its target
-    marker = {"scenario": scenario, "mode": mode, "status": RUNNING, "pid": os.getpid(),
-              "started_utc": datetime.now(UTC).isoformat(timespec="seconds")}
+    marker = {
+        "scenario": scenario,
+        "mode": mode,
+        "status": RUNNING,
+        "pid": os.getpid(),
+        "started_utc": datetime.now(UTC).isoformat(timespec="seconds"),
+    }
     write_text(folder / SUMMARY, json.dumps(marker, indent=2) + "\n")
 
 
@@ -123,7 +130,12 @@ def incomplete(folder: Path) -> str | None:
     if not isinstance(summary, dict) or summary.get("status") != RUNNING:
         return None
     pid = summary.get("pid")
-    how = (f"it is still running (pid {pid})" if isinstance(pid, int) and _alive(pid)
-           else "it was killed or crashed before it ended")
-    return (f"the run in {folder} did not finish: {path} says status \"running\" "
-            f"(started {summary.get('started_utc', '?')}); {how}")
+    how = (
+        f"it is still running (pid {pid})"
+        if isinstance(pid, int) and _alive(pid)
+        else "it was killed or crashed before it ended"
+    )
+    return (
+        f'the run in {folder} did not finish: {path} says status "running" '
+        f"(started {summary.get('started_utc', '?')}); {how}"
+    )

@@ -25,22 +25,104 @@ from mis.lsp.analysis import analyse
 from mis.lsp.incremental import IncrementalParser
 
 ROOT = Path(__file__).resolve().parents[2]
-TEXTS = [p.read_text(encoding="utf-8") for p in sorted((ROOT / "scenarios").rglob("*.mis"))
-         if "opm" not in p.read_text(encoding="utf-8")]  # scenarios naming other files: not the point here
+TEXTS = [
+    p.read_text(encoding="utf-8")
+    for p in sorted((ROOT / "scenarios").rglob("*.mis"))
+    if "opm" not in p.read_text(encoding="utf-8")
+]  # scenarios naming other files: not the point here
+
+
 def budget(examples: int) -> settings:
-    return settings(max_examples=examples, derandomize=True, database=None, deadline=None, print_blob=True,
-                    suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large])
+    return settings(
+        max_examples=examples,
+        derandomize=True,
+        database=None,
+        deadline=None,
+        print_blob=True,
+        suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large],
+    )
+
 
 # the audit's hostile pieces beside ordinary ones
-HOSTILE = ["1e309", "-1e309", "1e-400", "kg^99999", "AU^300", "km^-9", "\ufeff", "\r", "\r\n", "{" * 80,
-           "}" * 80, "[" * 80, "(" * 40, "-" * 80, " + 1 s" * 80, "#\n" * 600, "\n" * 600, ";" * 50,
-           "epoch", "t_ca {}", "r_ca 100 km", "inclination 300 deg", "e 1.5", "radius 1 km", "thrust 0 N",
-           "flow 0 kg/s", "terminate at T0 + 1 d\n", "covariance diag(-1 km, 1 km, 1 km, 1 m/s, 1 m/s, 1 m/s)",
-           "parking_radius 10 km", "nosuch", "measure m from nosuch + 1 h to T0 + 2 h every 1 min { }\n"]
-ORDINARY = ["{", "}", "[", "]", "(", ")", ",", ";", "\n", " ", "+", "-", "->", "#", '"', "at", "after", "T0",
-            "km", "m/s", "deg", "1", "2.5", "0", "mission", "spacecraft", "initial", "maneuver", "midcourse",
-            "insertion", "terminate", "state", "keplerian", "cartesian", "Earth", "Moon", "periapsis(Moon)",
-            "diag(", "2026-01-01T00:00:00", "UTC", "\\\n", "x", "Δv", "🚀"]
+HOSTILE = [
+    "1e309",
+    "-1e309",
+    "1e-400",
+    "kg^99999",
+    "AU^300",
+    "km^-9",
+    "\ufeff",
+    "\r",
+    "\r\n",
+    "{" * 80,
+    "}" * 80,
+    "[" * 80,
+    "(" * 40,
+    "-" * 80,
+    " + 1 s" * 80,
+    "#\n" * 600,
+    "\n" * 600,
+    ";" * 50,
+    "epoch",
+    "t_ca {}",
+    "r_ca 100 km",
+    "inclination 300 deg",
+    "e 1.5",
+    "radius 1 km",
+    "thrust 0 N",
+    "flow 0 kg/s",
+    "terminate at T0 + 1 d\n",
+    "covariance diag(-1 km, 1 km, 1 km, 1 m/s, 1 m/s, 1 m/s)",
+    "parking_radius 10 km",
+    "nosuch",
+    "measure m from nosuch + 1 h to T0 + 2 h every 1 min { }\n",
+]
+ORDINARY = [
+    "{",
+    "}",
+    "[",
+    "]",
+    "(",
+    ")",
+    ",",
+    ";",
+    "\n",
+    " ",
+    "+",
+    "-",
+    "->",
+    "#",
+    '"',
+    "at",
+    "after",
+    "T0",
+    "km",
+    "m/s",
+    "deg",
+    "1",
+    "2.5",
+    "0",
+    "mission",
+    "spacecraft",
+    "initial",
+    "maneuver",
+    "midcourse",
+    "insertion",
+    "terminate",
+    "state",
+    "keplerian",
+    "cartesian",
+    "Earth",
+    "Moon",
+    "periapsis(Moon)",
+    "diag(",
+    "2026-01-01T00:00:00",
+    "UTC",
+    "\\\n",
+    "x",
+    "Δv",
+    "🚀",
+]
 PIECES = st.sampled_from(HOSTILE + ORDINARY)
 EDIT = st.tuples(st.floats(0, 1), st.integers(0, 40), st.one_of(PIECES, st.text(max_size=6)))
 
@@ -65,10 +147,45 @@ def edited(text: str, changes) -> str:
 @st.composite
 def generated(draw) -> str:
     """A scenario written from the language's pieces: items of statements `key args {block}`."""
-    keys = ["epoch", "mass", "a", "e", "i", "dv", "r", "v", "isp", "thrust", "flow", "target", "r_ca", "t_ca",
-            "inclination", "covariance", "orbit", "radius", "parking_radius", "engine", "frame", "law"]
-    values = ["1 km", "1e309 km", "-3 deg", "300 deg", "[1, 2, 3] km/s", "T0 + 1 h", "Moon", "0 N",
-              "2026-01-01T00:00:00 UTC", "diag(1 km, 1 km, 1 km, 1 m/s, 1 m/s, 1 m/s)", "", "{}", "1 AU^300"]
+    keys = [
+        "epoch",
+        "mass",
+        "a",
+        "e",
+        "i",
+        "dv",
+        "r",
+        "v",
+        "isp",
+        "thrust",
+        "flow",
+        "target",
+        "r_ca",
+        "t_ca",
+        "inclination",
+        "covariance",
+        "orbit",
+        "radius",
+        "parking_radius",
+        "engine",
+        "frame",
+        "law",
+    ]
+    values = [
+        "1 km",
+        "1e309 km",
+        "-3 deg",
+        "300 deg",
+        "[1, 2, 3] km/s",
+        "T0 + 1 h",
+        "Moon",
+        "0 N",
+        "2026-01-01T00:00:00 UTC",
+        "diag(1 km, 1 km, 1 km, 1 m/s, 1 m/s, 1 m/s)",
+        "",
+        "{}",
+        "1 AU^300",
+    ]
 
     def block(depth: int) -> str:
         n = draw(st.integers(0, 4))
@@ -82,8 +199,18 @@ def generated(draw) -> str:
 
     items = ['mission "fuzz" ' + block(0)]
     for _ in range(draw(st.integers(0, 4))):
-        kind = draw(st.sampled_from(["spacecraft sc", "initial i at T0", "maneuver m at T0 + 1 h",
-                                     "terminate at T0 + 1 d", "insertion loi at periapsis(Moon)", "station s"]))
+        kind = draw(
+            st.sampled_from(
+                [
+                    "spacecraft sc",
+                    "initial i at T0",
+                    "maneuver m at T0 + 1 h",
+                    "terminate at T0 + 1 d",
+                    "insertion loi at periapsis(Moon)",
+                    "station s",
+                ]
+            )
+        )
         items.append(f"{kind} {block(0)}")
     return "\n".join(items) + "\n"
 

@@ -19,7 +19,8 @@ from output_support import MIS, SCENARIOS
 TWO_BODY = (SCENARIOS / "two_body.mis").read_text(encoding="utf-8")
 # the same orbit for four months in an n-body model: many seconds of run after the marker appears
 LONG = TWO_BODY.replace("terminate at T0 + 1 d", "terminate at T0 + 120 d").replace(
-    "propagator conic { center Earth }", "propagator nbody { bodies [Earth, Moon, Sun] }")
+    "propagator conic { center Earth }", "propagator nbody { bodies [Earth, Moon, Sun] }"
+)
 
 
 def mis(*args: str) -> subprocess.CompletedProcess:
@@ -64,8 +65,11 @@ def test_a_killed_run_leaves_its_folder_marked_incomplete(tmp_path):
     assert summary(out)["status"] == "ok" and (out / "run.mcap").is_file()  # an earlier, finished run
     scenario = tmp_path / "long.mis"
     scenario.write_text(LONG, encoding="utf-8")
-    p = subprocess.Popen([str(MIS), "run", str(scenario), "--out", str(out)], stdout=subprocess.DEVNULL,
-                         stderr=subprocess.DEVNULL)
+    p = subprocess.Popen(
+        [str(MIS), "run", str(scenario), "--out", str(out)],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
     try:
         wait_for(lambda: running(out), 120, "the run marker")
         time.sleep(1.0)
@@ -108,9 +112,23 @@ def test_outputs_replace_planted_links_and_never_write_through_them(tmp_path):
 
 @pytest.mark.skipif(not Path("/proc").is_dir(), reason="reads the process table from /proc")
 def test_montecarlo_workers_die_with_their_parent_and_release_its_stdout(tmp_path):
-    p = subprocess.Popen([str(MIS), "run", str(SCENARIOS / "translunar_coast.mis"), "--mode", "montecarlo",
-                          "--samples", "400", "--workers", "2", "--out", str(tmp_path / "mc")],
-                         stdout=subprocess.PIPE, stderr=subprocess.DEVNULL)
+    p = subprocess.Popen(
+        [
+            str(MIS),
+            "run",
+            str(SCENARIOS / "translunar_coast.mis"),
+            "--mode",
+            "montecarlo",
+            "--samples",
+            "400",
+            "--workers",
+            "2",
+            "--out",
+            str(tmp_path / "mc"),
+        ],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.DEVNULL,
+    )
     kids: list[int] = []
     try:
         wait_for(lambda: len(children(p.pid)) >= 3, 120, "the pool (two workers and the resource tracker)")

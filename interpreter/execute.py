@@ -109,8 +109,10 @@ def run_montecarlo(s: Scenario, out: Path, *, samples: int, seed: int, workers: 
     from mis.interpreter import statistics
     from mis.interpreter.mc_run import montecarlo
 
-    files.begin(out, s.mission.title, "montecarlo")
-    mc = montecarlo(s, seed, samples, out, workers=workers, scheduler=scheduler, resume=resume)
+    out.mkdir(parents=True, exist_ok=True)
+    # the folder says "running" once the job is accepted (a refused --resume leaves the last run as it was)
+    mc = montecarlo(s, seed, samples, out, workers=workers, scheduler=scheduler, resume=resume,
+                    on_start=lambda: files.begin(out, s.mission.title, "montecarlo"))
     has_covariance = any(e.kind == "initial" and e.covariance is not None for e in s.events)
     predicted = run(s, "covariance", None) if has_covariance else None
     criteria = [statistics.Criterion(c.path, c.min, c.max, c.name)

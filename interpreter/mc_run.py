@@ -81,7 +81,7 @@ def _compact(e: dict[str, Any]) -> dict[str, Any]:
 
 
 def montecarlo(s: Any, seed: int, samples: int, out: Path, *, workers: int | None, scheduler: str | None,
-               resume: bool) -> MonteCarloRun:
+               resume: bool, on_start: Any = None) -> MonteCarloRun:
     job = Job(seed, s.model_dump(mode="json", by_alias=True), "simulate")
     return run_samples(sample, job, samples, out, workers=workers, scheduler=scheduler, resume=resume,
-                       initializer=initialize)
+                       initializer=initialize, on_start=on_start)

@@ -179,13 +179,15 @@ def default_workers() -> int:
 
 def run_samples(sample: SampleFn, job: Job, samples: int, out: Path | str, *, workers: int | None = None,
                 scheduler: str | None = None, resume: bool = False, initializer: Initializer | None = None,
-                progress: bool | None = None, connect_timeout_s: float = 3.0) -> MonteCarloRun:
+                progress: bool | None = None, connect_timeout_s: float = 3.0,
+                on_start: Callable[[], None] | None = None) -> MonteCarloRun:
     """Run samples 0 … samples-1 of `sample` on `job`, saving each to OUT/samples.duckdb as it finishes.
 
     `workers` is ignored when `scheduler` names a Dask scheduler. `progress` None shows the bar only when
     stderr is a terminal. With `resume`, only the indices missing from the store are run (the store must
     hold samples of the same job; without a store it is a fresh run); without, an existing store is
-    replaced. Raises MonteCarloError (MonteCarloInterrupted on Ctrl-C)."""
+    replaced. `on_start` is called once the store is open, before any sample runs (a refused job
+    calls nothing). Raises MonteCarloError (MonteCarloInterrupted on Ctrl-C)."""
     t_start = time.perf_counter()
     n = _check_count(samples)
     if not isinstance(job, Job):
@@ -199,6 +201,8 @@ def run_samples(sample: SampleFn, job: Job, samples: int, out: Path | str, *, wo
     try:
         store = SampleStore.open(Path(out) / STORE_NAME, job, resume=resume)
         try:
+            if on_start is not None:
+                on_start()
             done = store.indices()
             todo = [i for i in range(n) if i not in done]
             ran = 0

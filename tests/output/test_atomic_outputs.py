@@ -150,3 +150,15 @@ def test_montecarlo_workers_die_with_their_parent_and_release_its_stdout(tmp_pat
                 pass
         p.stdout.close()
     assert summary(tmp_path / "mc")["status"] == "running"
+
+
+def test_a_refused_montecarlo_resume_leaves_the_last_run_as_it_was(tmp_path):
+    out = tmp_path / "mc"
+    coast = SCENARIOS / "translunar_coast.mis"
+    args = ("run", coast, "--mode", "montecarlo", "--samples", "3", "--workers", "1", "--out", out)
+    assert mis(*args).returncode == 0
+    before = {p.name: p.read_bytes() for p in out.iterdir()}
+    r = mis(*args, "--seed", "7", "--resume")  # another job than the store's: refused before it starts
+    assert r.returncode == 1 and "holds samples of another job" in r.stderr
+    assert {p.name: p.read_bytes() for p in out.iterdir()} == before
+    assert summary(out)["status"] == "ok"

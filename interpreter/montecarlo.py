@@ -322,6 +322,11 @@ class SampleStore:
     @classmethod
     def open(cls, path: Path, job: Job, resume: bool) -> SampleStore:
         duckdb = _duckdb()
+        for own in (path, path.with_name(path.name + ".wal")):
+            if own.is_symlink():  # never write through a link planted in the output folder
+                if resume:
+                    raise MonteCarloError(f"{own} is a symbolic link; mis does not write through links")
+                own.unlink()
         if path.exists() and resume:
             store = cls(_connect_store(duckdb, path), path)
             meta = store.meta()
@@ -335,11 +340,6 @@ class SampleStore:
                                       f"{meta.get('seed')}, mode or options differ); "
                                       "run without resume to start again")
             return store
-        for own in (path, path.with_name(path.name + ".wal")):
-            if own.is_symlink():  # never write through a link planted in the output folder
-                if resume:
-                    raise MonteCarloError(f"{own} is a symbolic link; mis does not write through links")
-                own.unlink()
         try:
             if path.exists():  # a fresh run replaces the old store, unless another run holds it
                 _connect_store(duckdb, path).close()

@@ -162,3 +162,18 @@ def test_a_refused_montecarlo_resume_leaves_the_last_run_as_it_was(tmp_path):
     assert r.returncode == 1 and "holds samples of another job" in r.stderr
     assert {p.name: p.read_bytes() for p in out.iterdir()} == before
     assert summary(out)["status"] == "ok"
+
+
+def test_a_fresh_montecarlo_run_replaces_a_planted_store_link_and_resume_refuses_one(tmp_path):
+    outside = tmp_path / "victim.duckdb"
+    outside.write_text("not yours\n", encoding="utf-8")
+    out = tmp_path / "mc"
+    out.mkdir()
+    (out / "samples.duckdb").symlink_to(outside)
+    coast = SCENARIOS / "translunar_coast.mis"
+    args = ("run", coast, "--mode", "montecarlo", "--samples", "2", "--workers", "1", "--out", out)
+    r = mis(*args, "--resume")
+    assert r.returncode == 1 and "is a symbolic link" in r.stderr
+    assert mis(*args).returncode == 0
+    assert outside.read_text(encoding="utf-8") == "not yours\n"
+    assert (out / "samples.duckdb").is_file() and not (out / "samples.duckdb").is_symlink()

@@ -142,9 +142,10 @@ def test_a_world_actual_generalized_covariance_cannot_use_is_refused_with_a_mess
     singular = ("world actual { initial_covariance { sigma_r 1 km; sigma_v 1 m/s; correlation "
                 "[[1, 0.9, -0.9, 0, 0, 0], [0.9, 1, 0.9, 0, 0, 0], [-0.9, 0.9, 1, 0, 0, 0], "
                 "[0, 0, 0, 1, 0, 0], [0, 0, 0, 0, 1, 0], [0, 0, 0, 0, 0, 1]] } }")
-    result = run(checked_scenario(COAST.format(world=singular, bias="")), "covariance", None, [])
-    assert result.status == "failed"
-    assert result.failure["message"].startswith("the actual initial covariance is not positive semi-definite")
+    # refused at check time now, where it is written (issue 20), not by the run
+    errors = [d for d in check_text(COAST.format(world=singular, bias="")).diagnostics if d.severity == "error"]
+    assert [(e.message.split(":")[0], e.span.line) for e in errors] == [
+        ("the correlation matrix is not positive semi-definite", 8)]
 
     text = RICH.format(estimator="kalman", world="world actual { }").replace(
         "  law minimum_fuel\n", "  law b_plane_2\n  aimpoint biased { impact_probability 1e-3 }\n", 1)

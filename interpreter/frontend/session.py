@@ -14,6 +14,7 @@ from mis.grammar.syntax import Document
 from mis.interpreter.frontend.graph import EventGraph, build
 from mis.interpreter.frontend.load import Loaded, load_json, load_text
 from mis.interpreter.frontend.opm_state import resolve
+from mis.interpreter.frontend import physical
 
 
 @dataclass
@@ -71,8 +72,11 @@ def finish(source: Source, loaded: Loaded, policy: FilePolicy | None = None) -> 
         if found or scenario is not loaded.scenario:
             loaded = Loaded(scenario, [*loaded.diagnostics, *found], loaded.document)
             diags.extend(found)
+        diags.extend(physical.check(scenario))
         graph = build(scenario, scenario.mission.epoch.et)
-        diags.extend(graph.diagnostics)
+        written = loaded.document is not None and any(i.keyword == "initial" for i in loaded.document.items)
+        # an initial event the file has but that was refused is reported where it is wrong, not as missing
+        diags.extend(d for d in graph.diagnostics if not (written and d.code == "no-initial"))
         diags.extend(guards.check(scenario, graph))  # the predicted costs (interpreter/frontend/guards.py)
     diags.sort(key=lambda d: (d.span.line, d.span.column) if d.span else (0, 0))
     return Checked(source, loaded, graph, diags)

@@ -60,6 +60,7 @@ an existing store.
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import json
 import math
@@ -178,13 +179,15 @@ def default_workers() -> int:
 
 def run_samples(sample: SampleFn, job: Job, samples: int, out: Path | str, *, workers: int | None = None,
                 scheduler: str | None = None, resume: bool = False, initializer: Initializer | None = None,
-                progress: bool | None = None, connect_timeout_s: float = 3.0) -> MonteCarloRun:
+                progress: bool | None = None, connect_timeout_s: float = 3.0,
+                on_start: Callable[[], None] | None = None) -> MonteCarloRun:
     """Run samples 0 … samples-1 of `sample` on `job`, saving each to OUT/samples.duckdb as it finishes.
 
     `workers` is ignored when `scheduler` names a Dask scheduler. `progress` None shows the bar only when
     stderr is a terminal. With `resume`, only the indices missing from the store are run (the store must
     hold samples of the same job; without a store it is a fresh run); without, an existing store is
-    replaced. Raises MonteCarloError (MonteCarloInterrupted on Ctrl-C)."""
+    replaced. `on_start` is called once the store is open, before any sample runs (a refused job
+    calls nothing). Raises MonteCarloError (MonteCarloInterrupted on Ctrl-C)."""
     t_start = time.perf_counter()
     n = _check_count(samples)
     if not isinstance(job, Job):
@@ -198,6 +201,8 @@ def run_samples(sample: SampleFn, job: Job, samples: int, out: Path | str, *, wo
     try:
         store = SampleStore.open(Path(out) / STORE_NAME, job, resume=resume)
         try:
+            if on_start is not None:
+                on_start()
             done = store.indices()
             todo = [i for i in range(n) if i not in done]
             ran = 0
@@ -317,6 +322,11 @@ class SampleStore:
     @classmethod
     def open(cls, path: Path, job: Job, resume: bool) -> SampleStore:
         duckdb = _duckdb()
+        for own in (path, path.with_name(path.name + ".wal")):
+            if own.is_symlink():  # never write through a link planted in the output folder
+                if resume:
+                    raise MonteCarloError(f"{own} is a symbolic link; mis does not write through links")
+                own.unlink()
         if path.exists() and resume:
             store = cls(_connect_store(duckdb, path), path)
             meta = store.meta()
@@ -524,8 +534,40 @@ def _pool_init(initializer: Initializer | None, job: Job) -> None:
     """Once per pool process: Ctrl-C is the parent's to handle (it lets running chunks finish), then the
     caller's initializer."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    _exit_with_parent()
     if initializer is not None:
         initializer(job)
+
+
+PR_SET_PDEATHSIG = 1  # linux/prctl.h
+
+
+def _exit_with_parent() -> None:
+    """A pool process ends when the process that started it dies (even by SIGKILL, which runs no
+    clean-up): on Linux the kernel sends it SIGKILL (prctl PR_SET_PDEATHSIG, prctl(2)); elsewhere a
+    watchdog thread polls the parent's pid. It also lets go of the parent's stdin and stdout, so a
+    pipe reading the parent's output ends when the parent does."""
+    import threading
+
+    parent = os.getppid()
+    if sys.platform.startswith("linux"):
+        import ctypes
+
+        with contextlib.suppress(OSError, AttributeError):
+            ctypes.CDLL(None, use_errno=True).prctl(PR_SET_PDEATHSIG, signal.SIGKILL, 0, 0, 0)
+    if os.getppid() != parent or parent == 1:  # the parent died before the signal was armed
+        os._exit(1)
+    null = os.open(os.devnull, os.O_RDWR)
+    for fd in (0, 1):
+        os.dup2(null, fd)
+    os.close(null)
+
+    def watch() -> None:
+        while os.getppid() == parent:
+            time.sleep(1.0)
+        os._exit(1)
+
+    threading.Thread(target=watch, name="mis-parent-watchdog", daemon=True).start()
 
 
 class _PoolBackend:

@@ -8,6 +8,7 @@ from pathlib import Path
 from typing import Any
 
 from mis.interpreter.output.recorder import QuietRecorder
+from mis.interpreter.output import files
 
 
 def _clean(value: Any) -> Any:
@@ -48,4 +49,4 @@ class SummaryRecorder(QuietRecorder):
             summary["montecarlo"] = result.montecarlo
         if getattr(result, "consistency", None) is not None:
             summary["consistency"] = result.consistency
-        self.path.write_text(json.dumps(_clean(summary), indent=2) + "\n", encoding="utf-8")
+        files.write_text(self.path, json.dumps(_clean(summary), indent=2) + "\n")  # replaces the "running" marker

@@ -14,6 +14,7 @@ from mis.interpreter.frontend.graph import EventGraph, build
 from mis.interpreter.run.handlers.zero_iterate import solve_initial_states
 from mis.interpreter.frontend.model.scenario import Scenario
 from mis.interpreter.navigation.covariance import CovarianceLayer
+from mis.interpreter.output import files
 from mis.interpreter.output.mcap_recorder import McapRecorder
 from mis.interpreter.output.recorder import QuietRecorder
 from mis.interpreter.output.summary import SummaryRecorder
@@ -74,7 +75,7 @@ def run(s: Scenario, mode: str, out: Path | None, recorders: list[Recorder] | No
     vehicle = Vehicle(sc.name if sc else "spacecraft", t0, None, sc.mass if sc else None)
     recs = list(recorders or [])
     if out is not None:
-        out.mkdir(parents=True, exist_ok=True)
+        files.begin(out, s.mission.title, mode)  # summary.json says "running" until the run ends
         recs += [McapRecorder(out / "run.mcap", s.mission.center, env=env),
                  SummaryRecorder(out / "summary.json")]
     if solved is None:
@@ -122,7 +123,9 @@ def run_montecarlo(s: Scenario, out: Path, *, samples: int, seed: int, workers: 
     from mis.interpreter.montecarlo.sample import montecarlo
 
     out.mkdir(parents=True, exist_ok=True)
-    mc = montecarlo(s, seed, samples, out, workers=workers, scheduler=scheduler, resume=resume)
+    # the folder says "running" once the job is accepted (a refused --resume leaves the last run as it was)
+    mc = montecarlo(s, seed, samples, out, workers=workers, scheduler=scheduler, resume=resume,
+                    on_start=lambda: files.begin(out, s.mission.title, "montecarlo"))
     has_covariance = any(e.kind == "initial" and e.covariance is not None for e in s.events)
     predicted = run(s, "covariance", None) if has_covariance else None
     criteria = [statistics.Criterion(c.path, c.min, c.max, c.name)

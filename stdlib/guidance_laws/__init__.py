@@ -19,6 +19,7 @@ applied raises `LawFailure`, which the run reports with the event and its epoch.
 from __future__ import annotations
 
 import importlib
+import math
 import pkgutil
 from dataclasses import dataclass, field
 from typing import Any, Protocol
@@ -28,8 +29,9 @@ from mis.stdlib.catalog import Param, PluginSpec
 POLICIES = ("fta", "2vbp", "3vbp")
 
 # the circular orbit reached by a solid retro after the approach (MAESTRO's VTE, MTF, VTI, VAD)
-ORBIT_PARAMS = (Param("orbit_radius", "length", "Radius of the circular orbit to reach after the retro."),
-                Param("orbit_inclination", "angle", "Its inclination to the target body's equator."),
+ORBIT_PARAMS = (Param("orbit_radius", "length", "Radius of the circular orbit to reach after the retro.", gt=0.0),
+                Param("orbit_inclination", "angle", "Its inclination to the target body's equator (0 to 180 deg).",
+                      ge=0.0, le=math.pi),
                 Param("motor", "motor", "The fixed-impulse solid retro (with isp and propellant)."))
 
 

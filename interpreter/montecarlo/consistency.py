@@ -10,7 +10,7 @@ Compared per event (Monte Carlo over covariance mode):
 
 - a prediction's B-plane (`predict`): the σ of B·T and B·R of the samples' actual trajectories where
   they reach the event (`bplane_actual`), and the σ of B·T, B·R, LTOF and C3 of each sample's actual
-  minus its nominal (`bplane_error`): covariance mode's P_C is the dispersion about the targeted
+  minus its nominal (`bplane_delivery_error`): covariance mode's P_C is the dispersion about the targeted
   nominal, which SIMUL re-targets to the estimate at each midcourse (STEAP (7.3), (7.6), (7.16)).
   The actual trajectories' LTOF and C3 σ are shown too, not checked: a law with free arrival time
   (2VBP) leaves them to vary from sample to sample with the re-targeted nominal, which P_C does not
@@ -123,10 +123,10 @@ def compare(samples: Sequence[Mapping[str, Any]], covariance_events: Sequence[Ma
                 if row is not None:
                     rows[f"bplane_actual.sigma_{q}"] = row
             for q in ERROR_QUANTITIES:
-                row = _sigma_row(_values(ok, name, "bplane_error", q), b.get(f"sigma_{q}"),
+                row = _sigma_row(_values(ok, name, "bplane_delivery_error", q), b.get(f"sigma_{q}"),
                                  TOLERANCE["bplane"], True, confidence)
                 if row is not None:
-                    rows[f"bplane_error.sigma_{q}"] = row
+                    rows[f"bplane_delivery_error.sigma_{q}"] = row
         rho, sig = ce.get("dv_stat_m_s"), ce.get("sigma_dv_m_s")
         dv = _values(ok, name, "dv_m_s")
         if isinstance(rho, (int, float)) and rho > 0 and dv.size >= 3:

@@ -378,7 +378,7 @@ def label_record(ctx: Any, record: dict[str, Any]) -> dict[str, Any]:
     """A simulated sample's event record with every orbit number labelled: `elements` and `bplane`
     of the actual (flown) trajectory, `estimated_elements` and `estimated_bplane` of the filter's
     estimate X̂ = X̃ + δX̂ (the B-plane with the filter's σ), and `elements_error`, `bplane_error`
-    = estimated − actual. At the event's epoch, or at a prediction's `to_et` (the actual carried
+    = estimated − actual; `nominal_bplane` keeps the sample's nominal X̃'s own. At the event's epoch, or at a prediction's `to_et` (the actual carried
     there without noise, the estimate by the assumed propagator). Elements use the assumed GM for
     both, so their difference is the state's error alone. Records without elements are unchanged."""
     from mis.interpreter.run.context import Vehicle, bplane_record, vehicle_elements
@@ -408,6 +408,7 @@ def label_record(ctx: Any, record: dict[str, Any]) -> dict[str, Any]:
         b_est = bplane_record(ctx, b["center"], t, x_hat, pole)
         sigmas = {k: val for k, val in b.items() if k.startswith(("sigma_", "rho", "smaa", "smia", "theta"))
                   or k == "control"}
+        record["nominal_bplane"] = b  # the sample's nominal (the trajectory the filter is linearised about)
         record["bplane"] = b_act
         record["estimated_bplane"] = {**b_est, **sigmas} if b_est is not None else None
         record["bplane_error"] = differences(b_est, b_act, BPLANE_ERRORS) if b_est and b_act else None

@@ -236,12 +236,12 @@ def test_simulated_2vbp_puts_the_estimate_on_the_aim_where_it_enters_the_soi():
     it where that trajectory itself enters the SOI, to the completion's 1 m; Γ δX̂ alone, with η at
     the nominal's entry epoch, missed it by kilometres (the free arrival time moves the entry, the
     osculating B-plane drifts, and a 2-3 m/s correction has a second-order miss). The sample's actual
-    trajectory is reported beside it (`bplane_actual`, `bplane_error` = actual − nominal)."""
+    trajectory is reported beside it (`bplane_actual`, `bplane_delivery_error` = actual − nominal)."""
     events = LINEAR.format(extra="") + "\npredict arrival at soi_entry(Moon)\nterminate at T0 + 80 h"
     aim = event(run_text(events, "covariance"), "arrival")["bplane"]
     for seed in range(3):
         ev = event(run_text(events, "simulate", seed=seed), "arrival")
-        b, actual, error = ev["bplane"], ev["bplane_actual"], ev["bplane_error"]
+        b, actual, error = ev["nominal_bplane"], ev["bplane_actual"], ev["bplane_delivery_error"]
         assert abs(b["bdt_km"] - aim["bdt_km"]) < 0.01, (seed, b, aim)
         assert abs(b["bdr_km"] - aim["bdr_km"]) < 0.01, (seed, b, aim)
         assert error["bdt_km"] == pytest.approx(actual["bdt_km"] - b["bdt_km"], abs=1e-9)

@@ -65,14 +65,14 @@ def test_consistency_mode_compares_covariance_with_its_samples(tmp_path):
     block = summary["consistency"]
     assert r.returncode == (5 if block["verdict"] == "disagree" else 0), r.stderr
     assert summary["mode"] == "consistency" and summary["montecarlo"]["samples"] == 12
-    assert "verdict:" in r.stdout and "bplane_error.sigma_bdt_km" in r.stdout
+    assert "verdict:" in r.stdout and "bplane_delivery_error.sigma_bdt_km" in r.stdout
     # covariance mode's numbers are the run's own events
     arrival = next(e for e in summary["events"] if e["name"] == "arrival")["bplane"]
     mc1 = next(e for e in summary["events"] if e["name"] == "mc1")
     rows = block["events"]
     # a σ row: the samples' σ of actual − nominal over covariance's, with the χ²(n−1) interval
-    row = rows["arrival"]["bplane_error.sigma_bdt_km"]
-    err = np.array([e["bplane_error"]["bdt_km"] for e in _sample_events(out, "arrival")])
+    row = rows["arrival"]["bplane_delivery_error.sigma_bdt_km"]
+    err = np.array([e["bplane_delivery_error"]["bdt_km"] for e in _sample_events(out, "arrival")])
     n = err.size
     assert row["n"] == n == 12 and row["covariance"] == arrival["sigma_bdt_km"]
     assert row["montecarlo"] == pytest.approx(err.std(ddof=1), rel=1e-12)
@@ -135,8 +135,8 @@ def test_shipped_raeb_covariance_and_montecarlo_agree(tmp_path):
     assert r.returncode in (0, 5), r.stderr
     assert block["ok"] == block["samples"] == 400
     arrival = block["events"]["arrival"]
-    for key in ("bplane_actual.sigma_bdt_km", "bplane_actual.sigma_bdr_km", "bplane_error.sigma_bdt_km",
-                "bplane_error.sigma_bdr_km", "bplane_error.sigma_ltof_s"):
+    for key in ("bplane_actual.sigma_bdt_km", "bplane_actual.sigma_bdr_km", "bplane_delivery_error.sigma_bdt_km",
+                "bplane_delivery_error.sigma_bdr_km", "bplane_delivery_error.sigma_ltof_s"):
         assert abs(arrival[key]["ratio"] - 1.0) <= 0.15, (key, arrival[key])
     for name in ("mc1", "mc2"):
         row = block["events"][name]["dv_m_s.mean"]

@@ -232,7 +232,7 @@ def offset_ephemeris(eph: Ephemeris, offsets: Mapping[str, np.ndarray],
         coefficients = seg.coefficients.copy()
         coefficients[records] += add
         segments[key] = Segment(seg.init, seg.intlen, coefficients)
-    return Ephemeris.from_segments(segments, eph.et_min, eph.et_max)
+    return Ephemeris.from_segments(segments, eph.et_min, eph.et_max, eph.name)
 
 
 # ---- partials --------------------------------------------------------------------------------------

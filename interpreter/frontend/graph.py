@@ -12,11 +12,12 @@ release) add nodes to the graph during the run (`EventGraph.add`).
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from importlib.util import find_spec
 
 from mis.grammar.diagnostics import Diagnostic
 from mis.interpreter.frontend.model.scenario import EventBase, Scenario
 from mis.interpreter.frontend.model.types import TimeSpec
-from mis.stdlib.bodies import DE421_SPAN_JD
+from mis.stdlib.bodies import EPHEMERIDES
 
 T0_ROOT = ("T0",)
 
@@ -122,8 +123,21 @@ def build(s: Scenario, t0: float, initial_epochs: dict[str, float] | None = None
         elif n.root[0] == "epoch":
             n.et = n.root[1] + n.offset
     graph = EventGraph(t0, nodes, diags)
+    _check_ephemeris(s, diags)
     _check_order(graph, s, diags)
     return graph
+
+
+def _check_ephemeris(s: Scenario, diags: list[Diagnostic]) -> None:
+    """The chosen ephemeris's kernel package must be installed (DE440 is an optional extra)."""
+    info = EPHEMERIDES[s.mission.ephemeris]
+    if info.install and find_spec(info.module) is None:
+        diags.append(Diagnostic(
+            f"ephemeris {info.name} needs the package {info.module.replace('_', '-')}, which is not installed",
+            s.mission.span_of("ephemeris") or s.mission.span_of(), code="ephemeris-missing",
+            hints=(f"from a checkout of mis: {info.install} (the kernel is {info.title}, 114 MB); "
+                   f"or use `ephemeris de421`, shipped with mis ({EPHEMERIDES['de421'].first[:4]}-"
+                   f"{EPHEMERIDES['de421'].last[:4]})",)))
 
 
 def _fold_chains(nodes: dict[str, Node], diags: list[Diagnostic]) -> None:
@@ -163,13 +177,17 @@ def _check_order(graph: EventGraph, s: Scenario, diags: list[Diagnostic]) -> Non
     start = min((n.et for n in initials if n.et is not None), default=None)
     terminates = [n for n in nodes.values() if n.kind == "terminate"]
     end = min((n.et for n in terminates if n.et is not None), default=None)
-    lo, hi = ((jd - 2451545.0) * 86400.0 for jd in DE421_SPAN_JD)
+    ephemeris = EPHEMERIDES[s.mission.ephemeris]
+    lo, hi = ephemeris.span_et
     for n in nodes.values():
         if n.root in (("unknown",), ("cycle",)):
             continue
         if n.et is not None and not (lo <= n.et <= hi):
             diags.append(Diagnostic(
-                f"{n.kind} '{n.name}' falls outside the DE421 ephemeris (1899-07-29 to 2053-10-09)",
+                f"{n.kind} '{n.name}' falls outside the {ephemeris.title} ephemeris "
+                f"({ephemeris.first} to {ephemeris.last})"
+                + ("; `ephemeris de440` covers 1549-12-31 to 2650-01-25" if ephemeris.name == "de421"
+                   and EPHEMERIDES["de440"].span_et[0] <= n.et <= EPHEMERIDES["de440"].span_et[1] else ""),
                 n.event.span_of("time") or n.event.span_of(), code="ephemeris-span"))
             continue
         if n.kind == "initial" and n.dynamic:

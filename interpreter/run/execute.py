@@ -23,9 +23,9 @@ from mis.stdlib.ephemeris import Ephemeris
 
 
 def environment(s: Scenario) -> Environment:
-    """The assumed world's environment: DE421 and the scenario's body constants."""
+    """The assumed world's environment: the mission's ephemeris and the scenario's body constants."""
     return Environment(
-        Ephemeris(),
+        Ephemeris(s.mission.ephemeris),
         gm_values={b.name: b.gm for b in s.bodies if b.gm is not None},
         radii={b.name: b.radius for b in s.bodies if b.radius is not None},
         soi_radii={b.name: b.soi_radius for b in s.bodies if b.soi_radius is not None},

@@ -82,7 +82,9 @@ class Mission(MisModel):
     positional: ClassVar = ("title",)
     title: str = Field(description="The mission's title.")
     epoch: Epoch = Field(description="T0, the reference epoch that `T0 + ...` times count from.")
-    ephemeris: Literal["de421"] = Field("de421", description="Planetary ephemeris (DE421, shipped with mis).")
+    ephemeris: Literal["de421", "de440"] = Field(
+        "de421", description="Planetary ephemeris: `de421` (1899-07-29 to 2053-10-09, shipped with mis) or "
+        "`de440` (1549-12-31 to 2650-01-25, the current JPL standard; `pip install '.[de440]'`).")
     propagator: PropagatorSpec = Field(  # type: ignore[valid-type]
         default_factory=lambda: plugins.params_model("propagator", "nbody")(plugin="nbody"),
         description="The propagator plugin and its parameters, e.g. `propagator nbody { bodies [Earth, Moon, Sun] }`.",
@@ -253,7 +255,7 @@ class World(MisModel):
     @model_validator(mode="after")
     def _offsets_are_actual(self) -> World:
         if self.ephemeris_offset and self.name != "actual":
-            raise ValueError("ephemeris_offset belongs to `world actual` (the assumed ephemeris is DE421)")
+            raise ValueError("ephemeris_offset belongs to `world actual` (the assumed ephemeris is the mission's)")
         if self.noise_scale != 1.0 and self.name != "actual":
             raise ValueError("noise_scale belongs to `world actual` (the assumed noise is each measurement's "
                              "sigma)")

@@ -21,7 +21,9 @@ import typer
 from mis import __version__
 from mis.grammar.diagnostics import Diagnostic, Source, render_all, to_github_lines, to_json_lines
 
-app = typer.Typer(add_completion=False, no_args_is_help=True, pretty_exceptions_enable=False,
+# Plain (click) help: typer's rich panels print every switch with a `<bool>` value it does not take
+# (`--plots <bool>`, even `--help <bool>`); click's formatter prints switches as switches.
+app = typer.Typer(add_completion=False, no_args_is_help=True, pretty_exceptions_enable=False, rich_markup_mode=None,
                   help="mis: mission scenarios for lunar and interplanetary mission analysis.")
 
 EXIT_OK, EXIT_INPUT, EXIT_USAGE, EXIT_FAILED, EXIT_INTERNAL = 0, 1, 2, 3, 70

@@ -29,7 +29,7 @@ from mis.interpreter.output import paths
 from mis.interpreter.output.run_data import Run
 from mis.stdlib.bodies import BODIES, soi_radius
 
-INSTALL_HINT = "plots need matplotlib: pip install 'mis[plots]' (or pip install matplotlib)"
+INSTALL_HINT = "plots need matplotlib: pip install '.[plots]' in a checkout of mis (or pip install matplotlib)"
 FIGSIZE = (10.0, 6.0)  # inches
 DPI = 100  # so a PNG is 1000 x 600 pixels
 FORMATS = ("png", "svg")

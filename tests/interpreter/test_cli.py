@@ -325,3 +325,13 @@ def test_default_run_uses_the_shipped_example(tmp_path):
     assert r.returncode == 0, r.stderr
     assert "running the shipped example 'translunar_coast'" in r.stderr
     assert (tmp_path / "out" / "translunar_coast" / "summary.json").is_file()
+
+
+def test_run_help_shows_switches_as_switches():
+    # typer's rich help printed `--plots <bool>`: a switch takes no value (click's own formatter)
+    r = mis("run", "--help")
+    assert r.returncode == 0
+    lines = {line.split()[0]: line for line in r.stdout.splitlines() if line.strip().startswith("--")}
+    for switch in ("--plots", "--oem", "--resume", "--help"):
+        assert "<bool>" not in lines[switch] and not lines[switch].split()[1].startswith("<"), lines[switch]
+    assert lines["--seed"].split()[1] == "<int"

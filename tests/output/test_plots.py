@@ -271,7 +271,7 @@ def test_without_matplotlib_plot_says_how_to_install_it(tmp_path, coast):
     for args in (("plot", str(coast.path)), run_args):
         r = mis(*args, env=env)
         assert r.returncode == 2, r.stderr
-        assert "pip install 'mis[plots]'" in r.stderr and "Traceback" not in r.stderr
+        assert "pip install '.[plots]' in a checkout of mis" in r.stderr and "Traceback" not in r.stderr
     assert not (tmp_path / "summary.json").exists()  # refused before running
 
 

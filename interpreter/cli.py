@@ -158,7 +158,7 @@ def run(
     else:
         with ProgressRecorder(scenario) as progress:
             result = execute(scenario, run_mode, out_dir, [progress], seed=seed)
-    _products(out_dir, plots, oem)  # of a failed run too: they show where it failed
+    _products(out_dir, plots, oem, scenario)  # of a failed run too: they show where it failed
     if result.status == "ok":
         _err(f"{scenario.mission.title}: {run_mode} run ok, {len(result.events)} events; "
              f"wrote {out_dir / 'run.mcap'} and {out_dir / 'summary.json'}")
@@ -185,19 +185,23 @@ def _montecarlo(scenario, out_dir: Path, samples: int, seed: int, workers: int |
         raise typer.Exit(EXIT_INPUT) from None
 
 
-def _products(out_dir: Path, plots: bool, oem: bool) -> None:
-    """The optional outputs of a run (--plots, --oem), from its files."""
+def _products(out_dir: Path, plots: bool, oem: bool, scenario) -> None:
+    """The optional outputs of a run (--plots, --oem or the output block's `oem`), from its files."""
     if plots:
         from mis.interpreter.output.report import build
 
         report, written = build(out_dir)
         _err(f"wrote {len(written)} plot file(s) in {out_dir / 'plots'} and {report}")
-    if oem:
+    settings = scenario.output.oem
+    if oem or settings is not None:
         from mis.interpreter.output import oem as oem_output
         from mis.interpreter.output.run_data import RunDataError, load
 
+        options = {"ephemeris": scenario.mission.ephemeris}
+        if settings is not None:
+            options.update(center=settings.center, interpolation_degree=settings.interpolation_degree)
         try:
-            path = oem_output.write(load(out_dir), out_dir / "run.oem")
+            path = oem_output.write(load(out_dir), out_dir / "run.oem", **options)
         except RunDataError as e:
             _err(f"error: no OEM: {e}")
         else:

@@ -16,6 +16,8 @@ import pytest
 
 from mis.interpreter.frontend.plugin_docs import EXAMPLE_LAW, render
 
+pytestmark = pytest.mark.slow  # runs scenarios end to end: not in the quick set (-m 'not slow')
+
 ROOT = Path(__file__).resolve().parents[1]
 SIMULATE = ROOT / "scenarios" / "raeb" / "raeb_simulate.mis"
 

@@ -22,6 +22,8 @@ from typer.testing import CliRunner
 
 from mis.interpreter.cli import app
 
+pytestmark = pytest.mark.slow  # runs scenarios end to end: not in the quick set (-m 'not slow')
+
 ROOT = Path(__file__).resolve().parents[1]
 LIBRARY = sorted((ROOT / "scenarios").rglob("*.mis"))
 MIS = Path(sys.executable).parent / "mis"

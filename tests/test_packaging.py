@@ -11,6 +11,8 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
+pytestmark = pytest.mark.slow  # builds and installs the package into new environments: not in the quick set
+
 
 PROBE = """
 import json, mis, mis.interpreter.cli, mis.grammar, mis.stdlib.catalog

@@ -23,6 +23,8 @@ from mis.interpreter.navigation.simulation import SampleLayer
 from mis.interpreter.montecarlo.statistics import chi2_ppf
 from mis.stdlib.estimation import dynamic_noise
 
+pytestmark = pytest.mark.slow  # runs scenarios end to end: not in the quick set (-m 'not slow')
+
 # A translunar coast tracked for 8 h (scenario_runs.TRACKED_COAST). Its small
 # injection errors keep the linearised filter in the linear regime; K = 1e-17 km^2/s^4 over the
 # 10 min between measurements (0.19 m, 1.9 mm/s per step) makes P_K 73 times P_K without noise

@@ -21,6 +21,8 @@ from mis.stdlib import fixed_angle
 from mis.stdlib.conics import Elements, keplerian_to_cartesian
 from mis.stdlib.kepler import kepler_step
 
+pytestmark = pytest.mark.slow  # runs scenarios end to end: not in the quick set (-m 'not slow')
+
 H = 3600.0
 R_PN = 1900.0  # the digest's test hyperbola (§4.4): r_p 1900 km, V_inf 0.85 km/s
 T_MANEUVER = 35.4 * H  # from the initial state 50 h before perilune: T_p = 14.6 h

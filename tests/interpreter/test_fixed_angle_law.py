@@ -16,6 +16,8 @@ from mis.stdlib import injection
 from mis.stdlib.guidance import fta_policy
 from mis.stdlib.propagators.base import EventSpec
 
+pytestmark = pytest.mark.slow  # runs scenarios end to end: not in the quick set (-m 'not slow')
+
 H = 3600.0
 HEADER = '''mission "fixed angle" {{
   epoch 2026-02-28T16:27:47.799 UTC

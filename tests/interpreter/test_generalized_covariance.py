@@ -16,6 +16,8 @@ from mis.interpreter.run.runner import unsupported
 from mis.interpreter.frontend.session import check_text
 from mis.interpreter.montecarlo.statistics import chi2_ppf
 
+pytestmark = pytest.mark.slow  # runs scenarios end to end: not in the quick set (-m 'not slow')
+
 # A translunar coast tracked for 8 h. Injection errors of 0.1 km and 0.1 m/s keep the linearised
 # filter of simulate mode (its default, not extended) in the linear regime the theory describes
 # (with 1 km, 1 m/s the thin directions of P see second-order terms: NEES 10 over 200 samples).

@@ -15,6 +15,8 @@ import pytest
 from mis.interpreter.montecarlo.executor import read_store
 from mis.interpreter.montecarlo.statistics import chi2_ppf
 
+pytestmark = pytest.mark.slow  # runs scenarios end to end: not in the quick set (-m 'not slow')
+
 MIS = Path(sys.executable).parent / "mis"
 
 SCENARIO = '''mission "mc" {

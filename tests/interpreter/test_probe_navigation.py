@@ -19,6 +19,8 @@ from scenario_runs import run_text as run_text_in
 from mis.interpreter.frontend.session import check_text
 from mis.stdlib.kepler import kepler_step
 
+pytestmark = pytest.mark.slow  # runs scenarios end to end: not in the quick set (-m 'not slow')
+
 MU_EARTH = 398600.436233
 MIS = Path(sys.executable).parent / "mis"
 SEPARATION = 1e-4  # km/s: separation_sigma 0.1 m/s

@@ -25,6 +25,8 @@ from mis.interpreter.montecarlo.executor import Job
 from mis.interpreter.output import schemas
 from mis.interpreter.navigation.probes import probe_generator
 
+pytestmark = pytest.mark.slow  # runs scenarios end to end: not in the quick set (-m 'not slow')
+
 MIS = Path(sys.executable).parent / "mis"
 SEED = 7
 SAMPLES = 150

@@ -33,6 +33,8 @@ from mis.lsp.hover import hover
 from mis.lsp.navigate import RenameError, definition, references, rename
 from mis.lsp.outline import folds, outline, semantic_tokens
 
+pytestmark = pytest.mark.slow  # fuzzes the language server for minutes: not in the quick set (-m 'not slow')
+
 TEXTS = [p.read_text(encoding="utf-8") for p in SCENARIOS]
 # pieces of the language and of the text around it; no line separators other than '\n'
 # (pygls splits lines at '\r', '\f', '\u2028' ... where LSP and the parser do not)

@@ -31,6 +31,8 @@ from mis.interpreter.montecarlo.executor import (
     sample_rng,
 )
 
+pytestmark = pytest.mark.slow  # runs scenarios end to end: not in the quick set (-m 'not slow')
+
 N = 120
 JOB = Job(seed=20260310, scenario={"mission": "toy"}, mode="simulate", options={"p_fail": 0.1})
 

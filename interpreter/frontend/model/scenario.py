@@ -351,10 +351,28 @@ class MonteCarlo(MisModel):
     criteria: list[Criterion] = Field(default_factory=list, description="`criterion NAME { path ...; min; max }`.")
 
 
+class OemOutput(MisModel):
+    """`oem { ... }` in the output block: write OUT/run.oem (CCSDS OEM) after the run, as `--oem` does."""
+
+    center: BodyName | None = Field(None, description="CENTER_NAME of the OEM: the body its states are "
+                                    "relative to (default: the mission's `center`).")
+    interpolation_degree: int = Field(7, ge=1, le=15, description="INTERPOLATION_DEGREE of the OEM's "
+                                      "Hermite interpolation (odd: 2 x records - 1).")
+
+    @field_validator("interpolation_degree")
+    @classmethod
+    def _odd(cls, v: int) -> int:
+        if v % 2 == 0:
+            raise ValueError("a Hermite interpolation on positions and velocities has an odd degree (3, 5, 7, ...)")
+        return v
+
+
 class Output(MisModel):
     """Output settings."""
 
     state_step: Duration = Field(600.0, gt=0, description="Largest interval between state records.")
+    oem: OemOutput | None = Field(None, description="`oem { center Moon }`: also write OUT/run.oem, "
+                                  "with its CENTER_NAME and interpolation degree.")
 
 
 # ---- events --------------------------------------------------------------------------------------

@@ -2,8 +2,10 @@
 
 Conventions (hold for every function here):
 
-- The inertial frame is the ICRF, taken equal to EME2000 (mean equator and equinox of J2000). The
-  frame bias between them (~20 mas, 23 mas at most, i.e. < 1 m on the Earth's surface) is ignored.
+- The inertial frame is the ICRF. The Earth-fixed frame is the ITRF by IAU 2006/2000A with the
+  IERS EOP (mis.stdlib.earth_orientation, the default, frame bias included); the STEAP-era
+  model ``iau1976`` here takes the ICRF equal to EME2000 (mean equator and equinox of J2000),
+  ignoring the frame bias between them (~20 mas, < 1 m on the Earth's surface).
 - A frame is given by the rotation matrix R from ICRF components to its own: ``x_frame = R @ x_icrf``.
   A time-varying frame also has dR/dt (per second), so ``v_frame = R @ v + dR/dt @ x`` (``rotate_state``).
 - ``r1``, ``r2``, ``r3`` are frame (passive) rotations about x, y, z, as R1, R2, R3 in the IERS
@@ -390,28 +392,40 @@ def _earth_fixed_and_rate(et: float, dut1: float = 0.0) -> tuple[np.ndarray, np.
     ])
 
 
+EARTH_ORIENTATION_MODELS = ("iau2006", "iau1976")
+
+
 @functools.lru_cache(maxsize=4096)
-def _earth_fixed_cached(et: float, dut1: float) -> tuple[np.ndarray, np.ndarray]:
-    r, rdot = _earth_fixed_and_rate(et, dut1)
+def _earth_fixed_cached(et: float, dut1: float, model: str) -> tuple[np.ndarray, np.ndarray]:
+    if model == "iau2006":
+        from mis.stdlib import earth_orientation
+
+        r, rdot = earth_orientation.earth_fixed_and_rate(et)
+    elif model == "iau1976":
+        r, rdot = _earth_fixed_and_rate(et, dut1)
+    else:
+        raise ValueError(f"unknown Earth orientation model {model!r}: use one of {EARTH_ORIENTATION_MODELS}")
     r.setflags(write=False)
     rdot.setflags(write=False)
     return r, rdot
 
 
-def earth_fixed_and_rate(et: float, dut1: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
-    """The Earth-fixed rotation and its rate (see _earth_fixed_and_rate), memoised and read-only:
-    a Monte Carlo measures at the same epochs in every sample."""
-    return _earth_fixed_cached(float(et), float(dut1))
+def earth_fixed_and_rate(et: float, dut1: float = 0.0, model: str = "iau2006") -> tuple[np.ndarray, np.ndarray]:
+    """The ICRF -> ITRF rotation and its rate, memoised and read-only (a Monte Carlo measures at
+    the same epochs in every sample). `model`: "iau2006", IAU 2006/2000A with the IERS EOP of the
+    NAIF kernels (mis.stdlib.earth_orientation; `dut1` is not used: UT1 - UTC is the kernels'),
+    or "iau1976", the STEAP-era model of _earth_fixed_and_rate (UT1 = UTC + dut1)."""
+    return _earth_fixed_cached(float(et), float(dut1), model)
 
 
-def earth_fixed(et: float, dut1: float = 0.0) -> np.ndarray:
-    """ICRF -> Earth-fixed rotation matrix (see ``earth_fixed_and_rate`` for the model)."""
-    return earth_fixed_and_rate(et, dut1)[0]
+def earth_fixed(et: float, dut1: float = 0.0, model: str = "iau2006") -> np.ndarray:
+    """ICRF -> Earth-fixed rotation matrix (see ``earth_fixed_and_rate`` for the models)."""
+    return earth_fixed_and_rate(et, dut1, model)[0]
 
 
-def earth_angular_velocity(et: float, dut1: float = 0.0) -> np.ndarray:
+def earth_angular_velocity(et: float, dut1: float = 0.0, model: str = "iau2006") -> np.ndarray:
     """Angular velocity (3,) of the Earth-fixed frame in ICRF components, rad/s: [w]x = (dR/dt)^T R."""
-    rmat, rdot = earth_fixed_and_rate(et, dut1)
+    rmat, rdot = earth_fixed_and_rate(et, dut1, model)
     skew = rdot.T @ rmat
     return np.array([skew[2, 1], skew[0, 2], skew[1, 0]])
 
@@ -433,21 +447,22 @@ def geodetic_to_ecef(lat: float, lon: float, alt: float) -> np.ndarray:
     ])
 
 
-def station_state(lat: float, lon: float, alt: float, et: float, dut1: float = 0.0) -> np.ndarray:
+def station_state(lat: float, lon: float, alt: float, et: float, dut1: float = 0.0,
+                  model: str = "iau2006") -> np.ndarray:
     """ICRF state (6,) of a ground station relative to the Earth's centre, km and km/s.
 
     Geodetic lat, east lon (rad) and alt (km) on WGS-84; r = R^T p, v = (dR/dt)^T p with R the
     ``earth_fixed`` matrix (the station is fixed in the Earth frame; plate motion is ignored).
     """
     p = geodetic_to_ecef(lat, lon, alt)
-    rmat, rdot = earth_fixed_and_rate(et, dut1)
+    rmat, rdot = earth_fixed_and_rate(et, dut1, model)
     return np.concatenate((rmat.T @ p, rdot.T @ p))
 
 
-def geodetic_up(lat: float, lon: float, et: float, dut1: float = 0.0) -> np.ndarray:
+def geodetic_up(lat: float, lon: float, et: float, dut1: float = 0.0, model: str = "iau2006") -> np.ndarray:
     """Unit normal (3,) of the WGS-84 ellipsoid at (lat, lon), in ICRF."""
     normal = np.array([math.cos(lat) * math.cos(lon), math.cos(lat) * math.sin(lon), math.sin(lat)])
-    return earth_fixed(et, dut1).T @ normal
+    return earth_fixed(et, dut1, model).T @ normal
 
 
 def _local_vertical(station: np.ndarray, up: np.ndarray | None) -> np.ndarray:

@@ -157,7 +157,7 @@ def test_earth_fixed_matches_vallado_example_3_15_j2000_position() -> None:
     # yp = 0.333309") is not modelled here: it accounts for ~16 m.
     et = to_et("2004-04-06T07:51:28.386009")
     r_itrf = np.array([-1033.4793830, 7901.2952754, 6380.3565958])
-    r_j2000 = frames.earth_fixed(et, dut1=-0.4399619).T @ r_itrf
+    r_j2000 = frames.earth_fixed(et, dut1=-0.4399619, model="iau1976").T @ r_itrf  # Vallado: IAU-76/FK5
     assert np.linalg.norm(r_j2000 - [5102.5096, 6123.01152, 6378.1363]) < 0.025
 
 
@@ -167,7 +167,8 @@ def test_earth_angular_velocity_is_the_iers_rate_about_the_pole_of_date() -> Non
     assert np.linalg.norm(omega) == pytest.approx(7.292115e-5, rel=1e-6)
     pole_of_date = frames.earth_fixed(et)[2]
     angle = math.acos(min(1.0, omega @ pole_of_date / np.linalg.norm(omega)))
-    assert angle < 0.2 * ARCSEC
+    # the rotation is about the CIP, which polar motion keeps within 0.6" of the ITRF pole
+    assert 0.05 * ARCSEC < angle < 0.6 * ARCSEC
     # precession has carried the pole ~0.14 deg from ICRF z by 2025
     assert 0.1 * DEG < math.acos(pole_of_date[2]) < 0.2 * DEG
 
@@ -246,7 +247,8 @@ def test_elevation_and_azimuth_match_an_earth_fixed_enu_computation() -> None:
         sc = np.concatenate((station[:3] + 2.0e5 * (rmat.T @ los), np.zeros(3)))
         assert math.degrees(frames.elevation(station, sc, up)) == pytest.approx(el, abs=1e-5)
         azimuth = math.degrees(frames.azimuth(station, sc, up))
-        assert abs((azimuth - az + 180.0) % 360.0 - 180.0) < 1e-5
+        # azimuth's east is the station's velocity, about the CIP: polar motion (< 0.6") tilts it
+        assert abs((azimuth - az + 180.0) % 360.0 - 180.0) < 2e-4
 
 
 def test_azimuth_needs_the_station_velocity() -> None:

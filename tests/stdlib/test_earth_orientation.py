@@ -55,7 +55,7 @@ def test_vallado_example_3_14_gcrf_position():
     # 6378.136925) km with the day's EOP (dUT1 -0.4399619 s, xp -0.140682", yp 0.333309").
     et = to_et("2004-04-06T07:51:28.386009")
     r = frames.earth_fixed(et).T @ np.array([-1033.4793830, 7901.2952754, 6380.3565958])
-    assert np.linalg.norm(r - [5102.508959, 6123.011403, 6378.136925]) < 2e-3  # km: the kernels' EOP
+    assert np.linalg.norm(r - [5102.508959, 6123.011403, 6378.136925]) < 5e-4  # km (0.34 m): the kernels' EOP
     dut1, xp, yp = earth_orientation.parameters(et)
     assert dut1 == pytest.approx(-0.4399619, abs=2e-3)
     assert math.degrees(xp) * 3600 == pytest.approx(-0.140682, abs=3e-3)

@@ -158,7 +158,7 @@ def run(
     else:
         with ProgressRecorder(scenario) as progress:
             result = execute(scenario, run_mode, out_dir, [progress], seed=seed)
-    _products(out_dir, plots, oem, scenario)  # of a failed run too: they show where it failed
+    _products(out_dir, plots, oem, scenario, run_mode)  # of a failed run too: they show where it failed
     if result.status == "ok":
         _err(f"{scenario.mission.title}: {run_mode} run ok, {len(result.events)} events; "
              f"wrote {out_dir / 'run.mcap'} and {out_dir / 'summary.json'}")
@@ -185,8 +185,11 @@ def _montecarlo(scenario, out_dir: Path, samples: int, seed: int, workers: int |
         raise typer.Exit(EXIT_INPUT) from None
 
 
-def _products(out_dir: Path, plots: bool, oem: bool, scenario) -> None:
-    """The optional outputs of a run (--plots, --oem or the output block's `oem`), from its files."""
+def _products(out_dir: Path, plots: bool, oem: bool, scenario, mode: str = "nominal") -> None:
+    """The optional outputs of a run (--plots, --oem or the output block's `oem`; in simulate mode
+    the tracking data as a TDM), from its files."""
+    if mode == "simulate":
+        _tracking_tdm(out_dir, scenario)
     if plots:
         from mis.interpreter.output.report import build
 
@@ -206,6 +209,22 @@ def _products(out_dir: Path, plots: bool, oem: bool, scenario) -> None:
             _err(f"error: no OEM: {e}")
         else:
             _err(f"wrote {path}")
+
+
+def _tracking_tdm(out_dir: Path, scenario) -> None:
+    """OUT/tracking.tdm: the simulated measurements, where the run's /residual records carry them
+    (`observed`)."""
+    from mis.interpreter.output import tdm
+    from mis.interpreter.output.run_data import RunDataError, load
+
+    try:
+        run = load(out_dir)
+    except RunDataError:
+        return
+    records = [rec for recs in run.residuals.values() for rec in recs if "observed" in rec]
+    if records:
+        path = tdm.write(records, out_dir / "tracking.tdm", str(run.primary), scenario=scenario.mission.title)
+        _err(f"wrote {path}")
 
 
 def _scenario_files(paths: list[Path]) -> tuple[list[Path], list[str]]:

@@ -1,0 +1,77 @@
+"""The TDM writer (interpreter/output/tdm.py) read back by a KVN reader written here from CCSDS
+503.0-B-2 (not from the writer) and by ccsds-ndm-py's reader with its validation. The records
+are given here: simulate mode does not yet record its simulated observations (`observed`) on
+/residual, so `mis run` cannot write OUT/tracking.tdm end to end."""
+
+from __future__ import annotations
+
+import ccsds_ndm
+import pytest
+
+from mis.interpreter.output.tdm import tdm_message
+from mis.stdlib.timescales import to_et
+
+T0 = to_et("2026-02-28T17:00:00")
+RECORDS = [
+    {"et": T0 + 600.0 * i, "kind": kind, "site": site, "observed": value + 0.5 * i}
+    for i in range(4)
+    for kind, site, value in (("range", "goldstone", 41234.56789012), ("range_rate", "goldstone", 3.2101234567),
+                              ("range_rate", "madrid", -1.5), ("star_planet_angle", "camera", 0.3))
+] + [{"et": T0, "kind": "range", "site": "goldstone", "observed": 900.0, "vehicle": "probe_1"}]
+
+
+def parse_tdm(text: str) -> tuple[dict[str, str], list[tuple[dict[str, str], list[tuple[str, str, float]]]]]:
+    """Header; segments of META_START..META_STOP and DATA_START..DATA_STOP (`KEYWORD = epoch value`)."""
+    lines = [ln.strip() for ln in text.splitlines() if ln.strip() and not ln.strip().startswith("COMMENT")]
+    key, _, version = lines[0].partition("=")
+    assert key.strip() == "CCSDS_TDM_VERS" and version.strip() in ("1.0", "2.0")
+    header, i = {}, 1
+    while lines[i] != "META_START":
+        k, _, v = lines[i].partition("=")
+        header[k.strip()] = v.strip()
+        i += 1
+    segments = []
+    while i < len(lines):
+        assert lines[i] == "META_START"
+        meta, i = {}, i + 1
+        while lines[i] != "META_STOP":
+            k, _, v = lines[i].partition("=")
+            meta[k.strip()] = v.strip()
+            i += 1
+        assert lines[i + 1] == "DATA_START"
+        data, i = [], i + 2
+        while lines[i] != "DATA_STOP":
+            k, _, v = lines[i].partition("=")
+            epoch, value = v.split()
+            data.append((k.strip(), epoch, float(value)))
+            i += 1
+        segments.append((meta, data))
+        i += 1
+    return header, segments
+
+
+def test_tdm_round_trips_per_station_with_range_and_doppler():
+    text = tdm_message(RECORDS, "probe", scenario="tracked coast").to_str("kvn")
+    header, segments = parse_tdm(text)
+    assert header["ORIGINATOR"] == "MIS" and "CREATION_DATE" in header
+    by_participants = {(m["PARTICIPANT_1"], m["PARTICIPANT_2"]): (m, d) for m, d in segments}
+    assert set(by_participants) == {("goldstone", "probe"), ("madrid", "probe"), ("goldstone", "probe_1")}
+    meta, data = by_participants[("goldstone", "probe")]
+    assert meta["DATA_TYPES"] == "RANGE,DOPPLER_INSTANTANEOUS" and meta["RANGE_UNITS"] == "km"
+    assert meta["TIME_SYSTEM"] == "UTC" and meta["MODE"] == "SEQUENTIAL" and meta["PATH"] == "1,2,1"
+    expected = [("RANGE" if r["kind"] == "range" else "DOPPLER_INSTANTANEOUS", r["et"], r["observed"])
+                for r in RECORDS if r["site"] == "goldstone" and "vehicle" not in r]
+    assert [(k, to_et(e, "UTC"), v) for k, e, v in data] == [
+        (k, pytest.approx(t, abs=1e-6), v) for k, t, v in expected]  # values at full precision
+    assert to_et(meta["START_TIME"], "UTC") == pytest.approx(T0, abs=1e-6)
+    assert all(m["DATA_TYPES"] != "" for m, _ in segments)  # the camera's angle has no TDM keyword
+
+
+def test_ccsds_ndm_reads_and_validates_the_tdm():
+    text = tdm_message(RECORDS, "probe").to_str("kvn")
+    message = ccsds_ndm.Tdm.from_str(text)
+    assert message.validate() is None
+    ours = parse_tdm(text)[1]
+    for seg, (meta, data) in zip(message.body.segments, ours, strict=True):
+        assert seg.metadata.participant_1 == meta["PARTICIPANT_1"]
+        assert [(o.keyword, o.value) for o in seg.data.observations] == [(k, v) for k, _, v in data]

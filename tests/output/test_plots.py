@@ -4,6 +4,7 @@ the run has, and the drawn values equal to summary.json's (read from the figures
 from __future__ import annotations
 
 import json
+import os
 import struct
 import xml.etree.ElementTree as ET
 from pathlib import Path
@@ -266,7 +267,7 @@ def test_without_matplotlib_plot_says_how_to_install_it(tmp_path, coast):
     hidden = tmp_path / "hide"
     (hidden / "matplotlib").mkdir(parents=True)
     (hidden / "matplotlib" / "__init__.py").write_text("raise ImportError('matplotlib hidden by the test')\n")
-    env = {"PYTHONPATH": str(hidden)}
+    env = {"PYTHONPATH": os.pathsep.join([str(hidden), *filter(None, [os.environ.get("PYTHONPATH")])])}
     run_args = ("run", str(SCENARIOS / "two_body.mis"), "--out", str(tmp_path), "--plots")
     for args in (("plot", str(coast.path)), run_args):
         r = mis(*args, env=env)

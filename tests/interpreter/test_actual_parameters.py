@@ -74,6 +74,7 @@ def bounds(dof: int, n: int) -> tuple[float, float]:
     return chi2_ppf(0.0005, dof * n) / n, chi2_ppf(0.9995, dof * n) / n
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("case", CASES)
 def test_monte_carlo_with_drawn_parameters_matches_the_filters_covariance(case, tmp_path, monkeypatch):
     """SAMPLES samples through the Monte Carlo executor (in-process) and its store. The mean NEES of the

@@ -53,6 +53,7 @@ def test_version():
     assert r.returncode == 0 and r.stdout.startswith("mis ")
 
 
+@pytest.mark.slow
 def test_translunar_coast_reaches_lunar_closest_approach(coast):
     summary, _ = coast
     assert summary["status"] == "ok" and summary["mode"] == "nominal"
@@ -68,6 +69,7 @@ def test_translunar_coast_reaches_lunar_closest_approach(coast):
     assert 60 < flight_h < 100
 
 
+@pytest.mark.slow
 def test_prediction_at_soi_entry_gives_the_lunar_b_plane(coast):
     summary, _ = coast
     soi = summary["events"][1]
@@ -84,6 +86,7 @@ def test_prediction_at_soi_entry_gives_the_lunar_b_plane(coast):
     assert b["rp_km"] == pytest.approx(summary["events"][-1]["elements"]["rp_km"], rel=0.3)
 
 
+@pytest.mark.slow
 def test_mcap_states_are_dense_and_consistent(coast):
     summary, channels = coast
     assert {"/state/probe", "/event"} <= set(channels)  # the contract's channels (and Foxglove's)
@@ -105,6 +108,7 @@ def test_mcap_states_are_dense_and_consistent(coast):
     assert last == pytest.approx(np.array(summary["final"]["r_km"]))
 
 
+@pytest.mark.slow
 def test_closest_approach_is_a_minimum_of_the_recorded_moon_distance(coast):
     """Independent check: the Moon distance along the recorded states, from jplephem directly."""
     from importlib.resources import files
@@ -122,6 +126,7 @@ def test_closest_approach_is_a_minimum_of_the_recorded_moon_distance(coast):
     assert np.argmin(dist) == len(dist) - 1
 
 
+@pytest.mark.slow
 def test_two_body_maneuver_matches_vis_viva(tmp_path):
     r = mis("run", str(SCENARIOS / "two_body.mis"), "--out", str(tmp_path))
     assert r.returncode == 0, r.stderr
@@ -247,6 +252,7 @@ def test_usage_errors_exit_2():
     assert mis("frobnicate").returncode == 2
 
 
+@pytest.mark.slow
 def test_kinds_and_modes_that_cannot_run_together_are_refused_before_the_run(tmp_path):
     path = tmp_path / "e.mis"
     text = (SCENARIOS / "translunar_coast.mis").read_text() + "quasi_linear q1 at T0 + 1 h\neigen e1 at T0 + 1 h\n"
@@ -262,6 +268,7 @@ def test_kinds_and_modes_that_cannot_run_together_are_refused_before_the_run(tmp
     assert r.returncode == 1 and "covariance mode needs the initial covariance of 'injection'" in r.stderr
 
 
+@pytest.mark.slow
 def test_numerical_failures_are_reported_results(tmp_path):
     path = tmp_path / "escape.mis"
     path.write_text('mission "escape" {\n  epoch 2026-03-01T00:00:00 UTC\n  max_duration 20 d\n'

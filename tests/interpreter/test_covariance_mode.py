@@ -55,6 +55,7 @@ def run_text(text: str) -> Capture:
     return cap
 
 
+@pytest.mark.slow
 def test_linear_covariance_of_a_coast_matches_monte_carlo():
     """P(t) = Φ P0 Φᵀ against the sample covariance of 4000 propagated perturbed initial states."""
     text = HEADER.format(propagator="conic { center Earth }") + "terminate at T0 + 6 h\n"

@@ -176,6 +176,7 @@ def linear_samples():
     return event(linear, "mc1"), samples
 
 
+@pytest.mark.slow
 def test_statistical_dv_is_the_mean_of_the_sampled_corrections(linear_samples):
     """E|ΔV̂| by Hoffman–Young (7.49) and σ|ΔV̂| (7.50) from S = Γ(P_C − P_K)Γᵀ (7.46) against the
     sample mean and spread of the 2VBP corrections Γ δX̂ of the simulated samples."""

@@ -63,6 +63,7 @@ def test_the_extension_manifest_points_at_its_files():
     assert config["comments"]["lineComment"] == "#"
 
 
+@pytest.mark.slow
 def test_npm_ci_and_npm_run_package_build_a_vsix_with_the_client_and_the_grammar(tmp_path):
     """The documented build (lsp/vscode/README.md), in a copy of the folder: the .vsix holds the
     compiled client that starts `mis lsp`, the manifest's entry point, and the shipped grammar."""

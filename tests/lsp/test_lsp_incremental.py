@@ -5,6 +5,7 @@ diagnostics are exactly `session.check_text`'s."""
 
 from __future__ import annotations
 
+import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from lsp_support import NON_ASCII, SCENARIOS
@@ -88,6 +89,7 @@ def test_a_syntax_error_makes_the_whole_file_parse_as_one():
     same_as_the_core(parser, text)
 
 
+@pytest.mark.slow
 @settings(max_examples=200, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(st.sampled_from(TEXTS), EDITS)
 def test_incremental_parses_of_an_edited_file_are_the_cores(text, edits):

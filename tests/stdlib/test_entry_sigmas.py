@@ -110,6 +110,7 @@ def test_a_grazing_state_has_no_entry_sigmas():
         entry_jacobian(x, MU_MARS)
 
 
+@pytest.mark.slow
 def test_run_of_the_mars_probes_writes_the_lander_entry_sigmas(tmp_path):
     done = subprocess.run([str(MIS), "run", str(REPO / "scenarios/mars/probes.mis"), "--mode", "covariance",
                            "--out", str(tmp_path / "out")], capture_output=True, text=True, cwd=tmp_path,

@@ -96,6 +96,7 @@ def test_generalized_moments_match_sampled_means_and_second_moments():
     assert np.allclose(zero_mean[1], qcomp(DV, MODEL), rtol=1e-12) and not np.any(zero_mean[0])
 
 
+@pytest.mark.slow
 def test_maestro_programmed_form_matches_qcomp_to_first_order():
     sigma_v, sigma_a = 0.01, math.radians(0.5)
     rng = np.random.default_rng(8)

@@ -221,6 +221,7 @@ def test_an_underburn_makes_vti_aim_at_the_nominal_orbit():
     assert inclination(x_p) == pytest.approx(I_D, abs=1e-8)
 
 
+@pytest.mark.slow
 def test_mtf_picks_the_arrival_time_of_least_total_fuel():
     law = MinimumTotalFuel(AIM, R_D, I_D, UNDERBURN, step=600.0)
     fix = law.correct(PROP, 0.0, X, CTX)
@@ -265,6 +266,7 @@ def test_non_convergence_is_returned_with_the_reason():
         VariableTargetEnergy(AIM, R_D, UNDERBURN).correct(PROP, 0.0, X, ctx)
 
 
+@pytest.mark.slow
 def test_mfg_on_an_earth_moon_patched_conic_beats_a_fixed_arrival_time():
     translunar = np.array([4434.002148619189, 4373.521176488878, 2409.900716802199,
                            -8.330680780256287, 6.524426450441229, 3.4870893954582063])

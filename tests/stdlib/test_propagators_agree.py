@@ -44,6 +44,7 @@ def test_two_body_energy_is_conserved_by_the_nbody_integrator():
     assert drift / abs(e0) < 1e-10
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", ["conic", "nbody", "patched_conic"])
 def test_every_propagator_stops_at_impact(name):
     prop = build(name)

@@ -133,6 +133,7 @@ def test_one_body_cascaded_stm_is_the_kepler_stm_and_matches_finite_differences(
 # ---- the translunar coast against nbody ---------------------------------------------------------
 
 
+@pytest.mark.slow
 def test_translunar_coast_matches_nbody_within_three_km_at_the_default_step(nbody_coast):
     arc = build("virtual_mass").propagate(ET_TLI, X_TLI, ET_TLI + COAST)
     assert 2000 < arc.steps < 3500
@@ -142,6 +143,7 @@ def test_translunar_coast_matches_nbody_within_three_km_at_the_default_step(nbod
         assert np.linalg.norm(arc.state(t)[:3] - nbody_coast.state(t)[:3]) < 3.0
 
 
+@pytest.mark.slow
 def test_difference_from_nbody_shrinks_as_the_square_of_the_true_anomaly_step(coast_errors):
     e = coast_errors
     orders = [np.log2(e[7.2e-3] / e[3.6e-3]), np.log2(e[3.6e-3] / e[1.8e-3])]
@@ -160,6 +162,7 @@ def test_virtual_mass_iteration_has_converged_after_two_passes():
     assert np.linalg.norm(x2[:3] - x8[:3]) < 0.05  # measured 0.0098, at STEAP's coarse 16.57 mrad
 
 
+@pytest.mark.slow
 def test_steps_are_shorter_near_the_moon_than_in_cruise(flyby):
     eph = Ephemeris()
     dts, to_moon, to_earth = [], [], []
@@ -176,6 +179,7 @@ def test_steps_are_shorter_near_the_moon_than_in_cruise(flyby):
     assert near.max() < cruise.min()
 
 
+@pytest.mark.slow
 def test_lunar_closest_approach_matches_nbody(flyby):
     nb = build("nbody", rtol=1e-13, atol=1e-13).propagate(
         ET_TLI, X_TLI, ET_TLI + 3.5 * DAY, events=[EventSpec("closest_approach", "Moon")])
@@ -189,6 +193,7 @@ def test_lunar_closest_approach_matches_nbody(flyby):
 # ---- the STM ------------------------------------------------------------------------------------
 
 
+@pytest.mark.slow
 def test_cascaded_stm_matches_finite_differences_to_the_virtual_mass_approximation():
     vm = build("virtual_mass")
     t1 = ET_TLI + DAY
@@ -200,6 +205,7 @@ def test_cascaded_stm_matches_finite_differences_to_the_virtual_mass_approximati
     assert max(block_errors(phi, nb)) < 5e-2
 
 
+@pytest.mark.slow
 def test_earth_moon_cascaded_stm_matches_finite_differences_over_an_hour():
     vm = build("virtual_mass", bodies=("Earth", "Moon"))
     phi = vm.propagate(ET_TLI, X_TLI, ET_TLI + 3600.0, stm=True).stm
@@ -242,6 +248,7 @@ def _closest_approach(out: Path) -> dict:
     return next(e for e in summary["events"] if e["kind"] == "terminate")
 
 
+@pytest.mark.slow
 def test_mis_run_with_virtual_mass_reaches_the_moon_within_a_few_km_of_nbody(tmp_path):
     text = (ROOT / "scenarios" / "translunar_coast.mis").read_text()
     vm_text, n = re.subn(r"propagator\s+nbody\s*(\{[^}]*\})?", "propagator virtual_mass", text)

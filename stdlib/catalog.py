@@ -90,7 +90,8 @@ BUILTIN: tuple[PluginSpec, ...] = (
     ),
     PluginSpec(
         "propagator", "nbody",
-        "Numerical point-mass gravity of the listed bodies, positions from the DE421 ephemeris, "
+        "Numerical point-mass gravity of the listed bodies, positions from the mission's ephemeris "
+        "(DE421 or DE440), "
         "integrated by an adaptive Dormand-Prince 8(5,3) method (DOP853, compiled), with optional "
         "zonal harmonics and cannonball solar radiation pressure. The state is relative to "
         "`center`; the other bodies act directly and through the indirect term.",
@@ -117,7 +118,7 @@ BUILTIN: tuple[PluginSpec, ...] = (
     ),
     PluginSpec(
         "propagator", "virtual_mass",
-        "STEAP's varicentric method (historical): the point masses of the listed bodies (DE421 "
+        "STEAP's varicentric method (historical): the point masses of the listed bodies (ephemeris "
         "positions) act as one virtual mass, about which the vehicle flies a conic over each step, "
         "with the virtual mass predicted, averaged and corrected twice per step (VMP, VMASS). Steps "
         "are a fixed true-anomaly increment about the virtual mass (ESTMT); the STM cascades the "

@@ -23,7 +23,9 @@ import typer
 from mis import __version__
 from mis.grammar.diagnostics import Diagnostic, Source, render_all, to_github_lines, to_json_lines
 
-app = typer.Typer(add_completion=False, no_args_is_help=True, pretty_exceptions_enable=False,
+# Plain (click) help: typer's rich panels print every switch with a `<bool>` value it does not take
+# (`--plots <bool>`, even `--help <bool>`); click's formatter prints switches as switches.
+app = typer.Typer(add_completion=False, no_args_is_help=True, pretty_exceptions_enable=False, rich_markup_mode=None,
                   help="mis: mission scenarios for lunar and interplanetary mission analysis.")
 
 EXIT_OK, EXIT_INPUT, EXIT_USAGE, EXIT_FAILED, EXIT_DIVERGED, EXIT_INTERNAL = 0, 1, 2, 3, 4, 70
@@ -164,7 +166,7 @@ def run(
     else:
         with ProgressRecorder(scenario) as progress:
             result = execute(scenario, run_mode, out_dir, [progress], seed=seed)
-    _products(out_dir, plots, oem)  # of a failed run too: they show where it failed
+    _products(out_dir, plots, oem, scenario, run_mode)  # of a failed run too: they show where it failed
     _report(result, scenario.mission.title, run_mode, file, out_dir)
 
 
@@ -255,23 +257,46 @@ def _montecarlo(scenario, out_dir: Path, samples: int, seed: int, workers: int |
         raise typer.Exit(EXIT_INPUT) from None
 
 
-def _products(out_dir: Path, plots: bool, oem: bool) -> None:
-    """The optional outputs of a run (--plots, --oem), from its files."""
+def _products(out_dir: Path, plots: bool, oem: bool, scenario, mode: str = "nominal") -> None:
+    """The optional outputs of a run (--plots, --oem or the output block's `oem`; in simulate mode
+    the tracking data as a TDM), from its files."""
+    if mode == "simulate":
+        _tracking_tdm(out_dir, scenario)
     if plots:
         from mis.interpreter.output.report import build
 
         report, written = build(out_dir)
         _err(f"wrote {len(written)} plot file(s) in {out_dir / 'plots'} and {report}")
-    if oem:
+    settings = scenario.output.oem
+    if oem or settings is not None:
         from mis.interpreter.output import oem as oem_output
         from mis.interpreter.output.run_data import RunDataError, load
 
+        options = {"ephemeris": scenario.mission.ephemeris}
+        if settings is not None:
+            options.update(center=settings.center, interpolation_degree=settings.interpolation_degree)
         try:
-            path = oem_output.write(load(out_dir), out_dir / "run.oem")
+            path = oem_output.write(load(out_dir), out_dir / "run.oem", **options)
         except RunDataError as e:
             _err(f"error: no OEM: {e}")
         else:
             _err(f"wrote {path}")
+
+
+def _tracking_tdm(out_dir: Path, scenario) -> None:
+    """OUT/tracking.tdm: the simulated measurements, where the run's /residual records carry them
+    (`observed`)."""
+    from mis.interpreter.output import tdm
+    from mis.interpreter.output.run_data import RunDataError, load
+
+    try:
+        run = load(out_dir)
+    except RunDataError:
+        return
+    records = [rec for recs in run.residuals.values() for rec in recs if "observed" in rec]
+    if records:
+        path = tdm.write(records, out_dir / "tracking.tdm", str(run.primary), scenario=scenario.mission.title)
+        _err(f"wrote {path}")
 
 
 def _scenario_files(paths: list[Path]) -> tuple[list[Path], list[str]]:

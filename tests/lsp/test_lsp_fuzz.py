@@ -34,6 +34,8 @@ from mis.lsp.hover import hover
 from mis.lsp.navigate import RenameError, definition, references, rename
 from mis.lsp.outline import folds, outline, semantic_tokens
 
+pytestmark = pytest.mark.slow  # fuzzes the language server for minutes: not in the quick set (-m 'not slow')
+
 TEXTS = [p.read_text(encoding="utf-8") for p in SCENARIOS]
 # pieces of the language and of the text around it, with the characters str.splitlines takes
 # for line breaks and LSP does not (pygls's document once split lines at them: issue 20)

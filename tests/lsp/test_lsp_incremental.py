@@ -8,6 +8,7 @@ same items, spans and comments."""
 
 from __future__ import annotations
 
+import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from lsp_support import NON_ASCII, SCENARIOS
@@ -116,6 +117,7 @@ def test_a_syntax_error_is_reported_on_its_line_and_every_item_is_kept():
     assert same_as_the_core(parser, text)
 
 
+@pytest.mark.slow
 @settings(max_examples=200, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(st.sampled_from(TEXTS), EDITS)
 def test_incremental_parses_of_an_edited_file_are_the_cores(text, edits):

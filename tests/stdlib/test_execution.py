@@ -100,6 +100,7 @@ def test_sampling_is_reproducible_from_the_generator_seed():
     assert np.array_equal(a, b) and not np.array_equal(a, c)
 
 
+@pytest.mark.slow
 def test_maestro_programmed_form_matches_qcomp_to_first_order():
     sigma_v, sigma_a = 0.01, math.radians(0.5)
     rng = np.random.default_rng(8)

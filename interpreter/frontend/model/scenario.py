@@ -82,7 +82,9 @@ class Mission(MisModel):
     positional: ClassVar = ("title",)
     title: str = Field(description="The mission's title.")
     epoch: Epoch = Field(description="T0, the reference epoch that `T0 + ...` times count from.")
-    ephemeris: Literal["de421"] = Field("de421", description="Planetary ephemeris (DE421, shipped with mis).")
+    ephemeris: Literal["de421", "de440"] = Field(
+        "de421", description="Planetary ephemeris: `de421` (1899-07-29 to 2053-10-09, shipped with mis) or "
+        "`de440` (1549-12-31 to 2650-01-25, the current JPL standard; `pip install '.[de440]'`).")
     propagator: PropagatorSpec = Field(  # type: ignore[valid-type]
         default_factory=lambda: plugins.params_model("propagator", "nbody")(plugin="nbody"),
         description="The propagator plugin and its parameters, e.g. `propagator nbody { bodies [Earth, Moon, Sun] }`.",
@@ -261,7 +263,7 @@ class World(MisModel):
     @model_validator(mode="after")
     def _offsets_are_actual(self) -> World:
         if self.ephemeris_offset and self.name != "actual":
-            raise ValueError("ephemeris_offset belongs to `world actual` (the assumed ephemeris is DE421)")
+            raise ValueError("ephemeris_offset belongs to `world actual` (the assumed ephemeris is the mission's)")
         if self.noise_scale != 1.0 and self.name != "actual":
             raise ValueError("noise_scale belongs to `world actual` (the assumed noise is each measurement's "
                              "sigma)")
@@ -357,10 +359,28 @@ class MonteCarlo(MisModel):
     criteria: list[Criterion] = Field(default_factory=list, description="`criterion NAME { path ...; min; max }`.")
 
 
+class OemOutput(MisModel):
+    """`oem { ... }` in the output block: write OUT/run.oem (CCSDS OEM) after the run, as `--oem` does."""
+
+    center: BodyName | None = Field(None, description="CENTER_NAME of the OEM: the body its states are "
+                                    "relative to (default: the mission's `center`).")
+    interpolation_degree: int = Field(7, ge=1, le=15, description="INTERPOLATION_DEGREE of the OEM's "
+                                      "Hermite interpolation (odd: 2 x records - 1).")
+
+    @field_validator("interpolation_degree")
+    @classmethod
+    def _odd(cls, v: int) -> int:
+        if v % 2 == 0:
+            raise ValueError("a Hermite interpolation on positions and velocities has an odd degree (3, 5, 7, ...)")
+        return v
+
+
 class Output(MisModel):
     """Output settings."""
 
     state_step: Duration = Field(600.0, gt=0, description="Largest interval between state records.")
+    oem: OemOutput | None = Field(None, description="`oem { center Moon }`: also write OUT/run.oem, "
+                                  "with its CENTER_NAME and interpolation degree.")
 
 
 # ---- events --------------------------------------------------------------------------------------

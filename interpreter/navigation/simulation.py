@@ -263,8 +263,8 @@ class SampleLayer:
         self.dx_hat = self.dx_hat + gain[e, 0] * eps
         ratio = eps / math.sqrt(j)
         self.nis.append((et, ratio * ratio, 1))
-        record = {"et": et, "utc": et_to_iso(et), "kind": obs.kind, "site": obs.site, "residual": eps,
-                  "sigma": math.sqrt(j), "ratio": ratio}
+        record = {"et": et, "utc": et_to_iso(et), "kind": obs.kind, "site": obs.site, "observed": y,
+                  "residual": eps, "sigma": math.sqrt(j), "ratio": ratio}
         self.residuals.append(record)
         return record
 

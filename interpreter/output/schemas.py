@@ -108,6 +108,7 @@ RESIDUAL: dict[str, Any] = {
         "vehicle": {"type": "string", "description": "the released probe measured (absent: the main one)"},
         "kind": {"type": "string"},
         "site": {"type": "string"},
+        "observed": {"type": "number", "description": "the simulated measurement Y (6.3)-(6.4)"},
         "residual": {"type": "number"},
         "sigma": {"type": "number"},
         "ratio": {"type": "number"},

@@ -1,7 +1,7 @@
 """The TDM writer (interpreter/output/tdm.py) read back by a KVN reader written here from CCSDS
-503.0-B-2 (not from the writer) and by ccsds-ndm-py's reader with its validation. The records
-are given here: simulate mode does not yet record its simulated observations (`observed`) on
-/residual, so `mis run` cannot write OUT/tracking.tdm end to end."""
+503.0-B-2 (not from the writer) and by ccsds-ndm-py's reader with its validation: on records
+given here, and end to end on the OUT/tracking.tdm of a simulate run, whose values must be the
+observations the run's /residual records carry (residual = observed - predicted)."""
 
 from __future__ import annotations
 
@@ -75,3 +75,28 @@ def test_ccsds_ndm_reads_and_validates_the_tdm():
     for seg, (meta, data) in zip(message.body.segments, ours, strict=True):
         assert seg.metadata.participant_1 == meta["PARTICIPANT_1"]
         assert [(o.keyword, o.value) for o in seg.data.observations] == [(k, v) for k, _, v in data]
+
+
+def test_a_simulate_run_writes_its_tracking_data_as_a_tdm(tmp_path):
+    import json
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    from mis.interpreter.output.run_data import load
+
+    scenario = Path(__file__).resolve().parents[2] / "scenarios" / "tutorial" / "06_simulate.mis"
+    out = tmp_path / "out"
+    r = subprocess.run([sys.executable, "-m", "mis.interpreter.cli", "run", str(scenario), "--mode", "simulate",
+                        "--seed", "2", "--out", str(out)], capture_output=True, text=True, timeout=600)
+    assert r.returncode == 0, r.stderr
+    assert json.loads((out / "summary.json").read_text())["status"] == "ok"
+    text = (out / "tracking.tdm").read_text(encoding="ascii")
+    _, segments = parse_tdm(text)
+    written = sorted(value for _, data in segments for _, _, value in data)
+    residuals = [rec for recs in load(out).residuals.values() for rec in recs]
+    assert residuals and all("observed" in rec for rec in residuals)
+    expected = sorted(rec["observed"] for rec in residuals if rec["kind"] in ("range", "range_rate"))
+    assert len(written) == len(expected) > 10
+    assert written == pytest.approx(expected, rel=1e-12)
+    ccsds_ndm.Tdm.from_str(text).validate()

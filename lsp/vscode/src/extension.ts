@@ -39,7 +39,7 @@ async function start(): Promise<void> {
     client = undefined;
     const choice = await vscode.window.showErrorMessage(
       `mis: could not start the language server with \`${[command, ...args].join(" ")}\` (${err}). ` +
-        "Install mis in your environment (pip install mis), or set `mis.path` or `mis.python`.",
+        "Install mis in your environment (`pip install .` in a checkout of mis), or set `mis.path` or `mis.python`.",
       "Open settings",
     );
     if (choice === "Open settings") {

@@ -223,8 +223,9 @@ def _completed(ctx: RunContext, e: MidcourseEvent, kind: str, policy: guidance.L
     correction would see, since each re-targets to the trajectory before it (7.6). A completion that
     does not converge keeps the linear ΔV̂ and says so."""
     dv = policy.dv(x_hat - x_ref)
+    linear = float(np.linalg.norm(dv) * 1e3)  # m/s: Γ δX̂ alone, reported in every outcome
     if not np.any(dv):
-        return dv, {"iterations": 0, "miss": 0.0, "converged": True}
+        return dv, {"iterations": 0, "miss": 0.0, "converged": True, "linear_dv_m_s": linear}
     tau = _targets(ctx, e, kind, x_ref)
     eta2 = policy.eta[:, 3:6]
     pinv = np.linalg.inv(eta2) if eta2.shape[0] == 3 else eta2.T @ np.linalg.inv(eta2 @ eta2.T)
@@ -236,12 +237,11 @@ def _completed(ctx: RunContext, e: MidcourseEvent, kind: str, policy: guidance.L
             r = tau(x_hat + kick) - goal
             miss = float(np.max(np.abs(r)))
             if miss <= COMPLETION_TOL[kind]:
-                return u, {"iterations": k, "miss": miss, "converged": True,
-                           "linear_dv_m_s": float(np.linalg.norm(dv) * 1e3)}
+                return u, {"iterations": k, "miss": miss, "converged": True, "linear_dv_m_s": linear}
             u = u - pinv @ r
     except (PropagationError, ValueError, Failure, np.linalg.LinAlgError) as exc:
-        return dv, {"iterations": 0, "converged": False, "reason": f"{exc}"}
-    return dv, {"iterations": COMPLETION_STEPS, "miss": miss, "converged": False,
+        return dv, {"iterations": 0, "converged": False, "reason": f"{exc}", "linear_dv_m_s": linear}
+    return dv, {"iterations": COMPLETION_STEPS, "miss": miss, "converged": False, "linear_dv_m_s": linear,
                 "reason": "the Newton completion did not meet the tolerance; the linear correction is flown"}
 
 

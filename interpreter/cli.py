@@ -156,6 +156,9 @@ def run(
 
     from mis.interpreter.run.execute import run as execute
     from mis.interpreter.run.progress import ProgressRecorder
+    from mis.stdlib.propagators.compile_notice import announce
+
+    announce(_err)  # the first run after an install compiles the propagator for ~1 min: say so at once
 
     mc_block = scenario.montecarlo
     seed = seed if seed is not None else (mc_block.seed if mc_block else 0)

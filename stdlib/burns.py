@@ -31,8 +31,6 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.integrate import quad, solve_ivp
-from scipy.optimize import brentq
 
 from mis.stdlib.targeting import TargetResult, solve
 
@@ -150,6 +148,8 @@ class Engine:
         """Ideal dv of a burn of t_b from mass m0: c ln(m0/m1), or the integral of T/m (variable Isp)."""
         if self.isp is not None:
             return dv_for_fuel(m0, self.fuel(t_b), self.isp)
+        from scipy.integrate import quad  # lazily: mis run starts faster
+
         return quad(lambda t: self.thrust(t) / (m0 - self.fuel(t)), 0.0, t_b, limit=200,
                     points=[k for k in self.thrust.times + self.flow.times if 0.0 < k < t_b] or None)[0]
 
@@ -165,6 +165,8 @@ class Engine:
             t_hi *= 2.0
             if self.fuel(t_hi) >= m0:
                 raise ValueError(f"the engine cannot give {dv} km/s before the mass runs out")
+        from scipy.optimize import brentq  # lazily: mis run starts faster
+
         return brentq(lambda t: self.dv(m0, t) - dv, 0.0, t_hi, xtol=1e-12, rtol=1e-14) if dv > 0.0 else 0.0
 
 
@@ -185,6 +187,8 @@ class BurnResult:
 def _integrate(rhs, t0: float, y0: np.ndarray, t1: float, rtol: float, atol: float) -> np.ndarray:
     if t1 == t0:
         return y0.copy()
+    from scipy.integrate import solve_ivp  # lazily: mis run starts faster
+
     sol = solve_ivp(rhs, (t0, t1), y0, method="DOP853", rtol=rtol, atol=atol)
     if not sol.success:
         raise RuntimeError(f"burn integration failed: {sol.message}")

@@ -30,7 +30,6 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
 import numpy as np
-import scipy.linalg
 
 STATE_NAMES = ("x", "y", "z", "vx", "vy", "vz")
 
@@ -320,6 +319,8 @@ def _solve_innovation(j: np.ndarray, pht: np.ndarray) -> np.ndarray:
             f"the innovation covariance J = H P H^T + R is singular (eigenvalues {lam[0]:.3e} to "
             f"{lam[-1]:.3e}): a noise-free measurement of a direction with no uncertainty, or repeated "
             "noise-free measurements")
+    import scipy.linalg  # lazily: mis run of a nominal scenario never needs it
+
     return scipy.linalg.cho_solve(scipy.linalg.cho_factor(j, lower=True), pht.T).T
 
 

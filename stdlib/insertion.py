@@ -36,7 +36,6 @@ from collections.abc import Callable
 from dataclasses import dataclass, replace
 
 import numpy as np
-from scipy.optimize import minimize_scalar
 
 from mis.stdlib.conics import Elements, cartesian_to_keplerian, keplerian_to_cartesian, time_since_periapsis
 from mis.stdlib.kepler import kepler_step
@@ -388,6 +387,8 @@ class _FiringGrid:
             if not math.isfinite(costs[k]):
                 continue
             bounds = (max(self.lo, self.grid[k] - step), min(self.hi, self.grid[k] + step))
+            from scipy.optimize import minimize_scalar  # lazily: mis run starts faster
+
             opt = minimize_scalar(lambda nu: self.trim_at(nu, dv_vec), bounds=bounds, method="bounded",
                                   options={"xatol": 1e-8})
             best = min(best, (float(opt.fun), float(opt.x)), (float(costs[k]), float(self.grid[k])))

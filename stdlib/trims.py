@@ -34,7 +34,6 @@ import math
 from dataclasses import dataclass, replace
 
 import numpy as np
-from scipy.optimize import brentq, minimize_scalar
 
 from mis.stdlib.burns import fuel_for_dv
 from mis.stdlib.conics import Elements, cartesian_to_keplerian, eccentricity_vector, time_since_periapsis
@@ -195,6 +194,8 @@ def optimal_omega1(v_t1: float, n: float, sigma: float) -> float:
     f_lo, f_hi = slope(lo), slope(hi)
     if f_lo * f_hi > 0.0:
         return lo if abs(f_lo) < abs(f_hi) else hi
+    from scipy.optimize import brentq  # lazily: mis run starts faster
+
     return brentq(slope, lo, hi, xtol=1e-15, rtol=1e-15)
 
 
@@ -305,6 +306,8 @@ def sun_transfer_best(mu: float, x, r_d: float, i_d: float, *, pole=Z, n_grid: i
         def cost(t: float) -> float:
             s = _sun_after(mu, x, r_d, i_d, pole, t % period)
             return s.dv if s is not None else math.inf
+
+        from scipy.optimize import minimize_scalar  # lazily: mis run starts faster
 
         opt = minimize_scalar(cost, bounds=(times[k] - step, times[k] + step), method="bounded",
                               options={"xatol": 1e-6 * step})

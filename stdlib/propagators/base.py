@@ -16,7 +16,6 @@ from dataclasses import dataclass, field
 from typing import Protocol
 
 import numpy as np
-from scipy.optimize import brentq
 
 # Events are located to this tolerance in time (s): the issue asks for < 1 ms.
 EVENT_TIME_TOL = 1e-6
@@ -158,6 +157,8 @@ def locate_events(
 ) -> list[EventHit]:
     """Every crossing of the specs' event functions between consecutive epochs `ts`,
     refined to EVENT_TIME_TOL, in time order (forward or backward)."""
+    from scipy.optimize import brentq  # here, not at module level: scipy.optimize costs ~0.3 s to import
+
     hits: list[EventHit] = []
     if len(ts) < 2:
         return hits

@@ -14,7 +14,7 @@ stages) for dense output:
 
     y(t_old + x h) = y_old + x (F0 + (1-x) (F1 + x (F2 + (1-x) (F3 + x (F4 + (1-x) (F5 + x F6)))))).
 
-The tableau is read from scipy's DOP853 class (its published coefficients), so this
+The tableau is read from scipy's DOP853 coefficients (its published coefficients), so this
 integrator and scipy's take the same steps for the same problem up to rounding.
 
 Dense output is kept for the 6 state components: each step stores what its continuous
@@ -37,12 +37,14 @@ both ends outside, the closest approach is located and, if it is inside, the cro
 
 from __future__ import annotations
 
+import hashlib
+import importlib.util
 import math
 from pathlib import Path
+from types import ModuleType
 
 import numpy as np
 from numba import njit, prange
-from scipy.integrate import DOP853 as _SCIPY_DOP853
 
 from mis.stdlib import forces
 from mis.stdlib.forces import (
@@ -60,14 +62,33 @@ from mis.stdlib.forces import (
     work_size,
 )
 
-_A = np.ascontiguousarray(_SCIPY_DOP853.A, dtype=np.float64)  # (12, 12)
-_B = np.ascontiguousarray(_SCIPY_DOP853.B, dtype=np.float64)  # (12,)
-_C = np.ascontiguousarray(_SCIPY_DOP853.C, dtype=np.float64)  # (12,)
-_E3 = np.ascontiguousarray(_SCIPY_DOP853.E3, dtype=np.float64)  # (13,)
-_E5 = np.ascontiguousarray(_SCIPY_DOP853.E5, dtype=np.float64)  # (13,)
-_D = np.ascontiguousarray(_SCIPY_DOP853.D, dtype=np.float64)  # (4, 16)
-_A_EXTRA = np.ascontiguousarray(_SCIPY_DOP853.A_EXTRA, dtype=np.float64)  # (3, 16)
-_C_EXTRA = np.ascontiguousarray(_SCIPY_DOP853.C_EXTRA, dtype=np.float64)  # (3,)
+
+
+def _dop853_tableau() -> ModuleType:
+    """scipy's DOP853 coefficient module, loaded from its file on its own: importing it as
+    `scipy.integrate...` would first run scipy.integrate's __init__, which imports scipy.optimize,
+    scipy.sparse and more (about 0.5 s of `mis run`'s start-up) for a few constant arrays."""
+    scipy_dir = Path(importlib.util.find_spec("scipy").origin).parent
+    path = scipy_dir / "integrate" / "_ivp" / "dop853_coefficients.py"
+    spec = importlib.util.spec_from_file_location("_mis_dop853_coefficients", path)
+    if spec is None or spec.loader is None or not path.is_file():  # another layout: the public class
+        from scipy.integrate._ivp import dop853_coefficients
+        return dop853_coefficients
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+_T = _dop853_tableau()
+_N = _T.N_STAGES  # 12; as scipy's DOP853 class slices them
+_A = np.ascontiguousarray(_T.A[:_N, :_N], dtype=np.float64)  # (12, 12)
+_B = np.ascontiguousarray(_T.B, dtype=np.float64)  # (12,)
+_C = np.ascontiguousarray(_T.C[:_N], dtype=np.float64)  # (12,)
+_E3 = np.ascontiguousarray(_T.E3, dtype=np.float64)  # (13,)
+_E5 = np.ascontiguousarray(_T.E5, dtype=np.float64)  # (13,)
+_D = np.ascontiguousarray(_T.D, dtype=np.float64)  # (4, 16)
+_A_EXTRA = np.ascontiguousarray(_T.A[_N + 1:], dtype=np.float64)  # (3, 16)
+_C_EXTRA = np.ascontiguousarray(_T.C[_N + 1:], dtype=np.float64)  # (3,)
 
 SAFETY, MIN_FACTOR, MAX_FACTOR = 0.9, 0.2, 10.0
 ERROR_EXPONENT = -1.0 / 8.0
@@ -555,17 +576,26 @@ def integrate_many(m, t0, x0s, t_end, rtol, atol, max_step, max_steps, out, stat
         status[i] = integrate_state(m, t0, x0s[i], t_end, rtol, atol, max_step, max_steps, out[i])
 
 
-def _drop_stale_cache() -> None:
-    """numba keys this module's cache on this file alone, but its kernels embed mis.stdlib.forces:
-    remove the cached kernels older than forces.py (a development edit; an install never has)."""
+def drop_stale_cache(directory: Path, stem: str, embedded: Path) -> None:
+    """numba keys a module's cache on the hash of that file alone, but this module's kernels embed
+    mis.stdlib.forces: drop the cached kernels of `stem` unless they were compiled against this
+    content of `embedded` (a marker file holds its hash). Content, not mtime: a reinstall of the
+    same release (new mtimes, same files) keeps its compiled kernels."""
+    digest = hashlib.sha256(embedded.read_bytes()).hexdigest()[:16]
+    marker = directory / f"{stem}.{embedded.stem}-{digest}.stamp"
+    if marker.exists():
+        return
+    for cached in [*directory.glob(f"{stem}.*.nb[ic]"), *directory.glob(f"{stem}.{embedded.stem}-*.stamp")]:
+        cached.unlink(missing_ok=True)
+    directory.mkdir(parents=True, exist_ok=True)
+    marker.touch()
+
+
+def _check_cache() -> None:
     try:
-        directory = Path(trial_step._cache._cache_path)
-        forces_time = Path(forces.__file__).stat().st_mtime
-        for cached in directory.glob(f"{Path(__file__).stem}.*.nb[ic]"):
-            if cached.stat().st_mtime < forces_time:
-                cached.unlink()
+        drop_stale_cache(Path(trial_step._cache._cache_path), Path(__file__).stem, Path(forces.__file__))
     except (AttributeError, OSError):  # caching off, or a read-only cache
         pass
 
 
-_drop_stale_cache()
+_check_cache()

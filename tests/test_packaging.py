@@ -69,8 +69,8 @@ def test_compile_cache_is_reused_after_a_wheel_install(tmp_path):
     from mis.stdlib.propagators.compile_notice import MESSAGE
 
     python = _venv_with_our_dependencies(tmp_path / "venv")
-    args = [str(python), "-m", "pip", "install", "-q", "--no-deps", "--no-build-isolation" if _has_hatchling() else "",
-            str(ROOT)]
+    isolation = "--no-build-isolation" if _has_hatchling() else ""
+    args = [str(python), "-m", "pip", "install", "-q", "--no-deps", isolation, str(ROOT)]
     r = subprocess.run([a for a in args if a], capture_output=True, text=True, timeout=600)
     assert r.returncode == 0, r.stderr
     env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "NUMBA_CACHE_DIR")}

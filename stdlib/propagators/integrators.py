@@ -63,7 +63,6 @@ from mis.stdlib.forces import (
 )
 
 
-
 def _dop853_tableau() -> ModuleType:
     """scipy's DOP853 coefficient module, loaded from its file on its own: importing it as
     `scipy.integrate...` would first run scipy.integrate's __init__, which imports scipy.optimize,

@@ -1,16 +1,17 @@
 """N-body propagation speed: mis's compiled `nbody` against a plain numpy/scipy implementation
 of the same force model, for the goals of issue 3 ("Speed").
 
-    python bench/propagation.py [--repeats 30] [--baseline-runs 20] [--members 1000] [--no-cold] [--heyoka]
+    python bench/propagation.py [--repeats 30] [--baseline-runs 20] [--members 1000] [--no-cold] [--no-heyoka]
 
 The case is the translunar coast of scenarios/translunar_coast.mis: a 3-day Earth-centred coast
 from the injection state toward the Moon (it passes the Moon at ~3900 km after ~76 h), with
 the point masses of the Earth, Moon and Sun (direct and indirect terms), DOP853 at
 rtol = atol = 1e-12 (the plugin default) for both implementations.
 
-- The baseline is written here: scipy's `solve_ivp(method="DOP853")` with a numpy right-hand
-  side that reads the ephemeris through jplephem's `compute_and_differentiate` at each call, and
-  numpy variational equations for the STM.
+- The baseline is written here as a competent user would: scipy's `solve_ivp(method="DOP853")`
+  with a numpy right-hand side that reads each DE421 segment it needs once per call (jplephem's
+  `compute`, positions only: the Earth, the Moon, the Sun and the Earth-Moon barycentre for the
+  Sun), and builds the gravity gradient and the variational equations only when the STM is asked.
 - Ours is `NBodyPropagator.propagate` (compiled; it also locates the terminal-impact events on
   every attracting body and keeps dense output) and `propagate_many` for the ensemble.
 
@@ -20,8 +21,9 @@ and scaled to 1000), the time of each, their ratio against the goal, and each fi
 distance from a tight-tolerance reference (the baseline at rtol = atol = 3e-14), so that the
 speed is compared at equal accuracy. Times are the best of the repeats (the machine may be
 shared). Unless --no-cold, it also times, in fresh processes, the first run's compilation
-(with an empty numba cache) and a warm start from that cache. With --heyoka (if installed) it
-times heyoka's Taylor integrator on the same cases, the comparison behind nbody's design.
+(with an empty numba cache) and a warm start from that cache. When heyoka is installed (and not
+--no-heyoka) it times heyoka's Taylor integrator on the same cases, the comparison behind nbody's
+design, and prints ours against it; when it is not, it says so.
 """
 
 from __future__ import annotations
@@ -57,40 +59,46 @@ ROOT = Path(__file__).resolve().parents[1]
 
 
 class PlainNBody:
-    """The same force model in plain numpy, ephemeris from jplephem at every call."""
+    """The same force model in plain numpy: one jplephem segment read per body per call, and the
+    gravity gradient only for the variational equations."""
 
     def __init__(self, kernel: SPK):
-        self.k = kernel
+        self.earth, self.moon = kernel[3, 399], kernel[3, 301]
+        self.sun, self.emb = kernel[0, 10], kernel[0, 3]
 
     def positions(self, t: float) -> tuple[np.ndarray, np.ndarray]:
         d = t / DAY
-        earth = self.k[3, 399].compute_and_differentiate(2451545.0, d)[0]
-        moon = self.k[3, 301].compute_and_differentiate(2451545.0, d)[0] - earth
-        sun = (self.k[0, 10].compute_and_differentiate(2451545.0, d)[0]
-               - self.k[0, 3].compute_and_differentiate(2451545.0, d)[0] - earth)
-        return moon, sun
+        earth = self.earth.compute(2451545.0, d)
+        sun = self.sun.compute(2451545.0, d) - self.emb.compute(2451545.0, d) - earth
+        return self.moon.compute(2451545.0, d) - earth, sun
 
     def rhs(self, t: float, y: np.ndarray) -> np.ndarray:
         r = y[:3]
         moon, sun = self.positions(t)
-        n = np.linalg.norm(r)
-        a = -MU_E * r / n**3
-        g = -MU_E * (np.eye(3) / n**3 - 3.0 * np.outer(r, r) / n**5)
+        a = -MU_E * r / np.dot(r, r) ** 1.5
         for mu, rb in ((MU_M, moon), (MU_S, sun)):
             d = rb - r
-            m = np.linalg.norm(d)
-            a = a + mu * (d / m**3 - rb / np.linalg.norm(rb) ** 3)
-            g = g - mu * (np.eye(3) / m**3 - 3.0 * np.outer(d, d) / m**5)
-        out = np.empty_like(y)
-        out[:3], out[3:6] = y[3:6], a
-        if y.size > 6:  # STEAP (5.24)-(5.26): dPhi/dt = [[0, I], [G, 0]] Phi
-            phi = y[6:].reshape(6, 6)
-            out[6:] = np.vstack((phi[3:], g @ phi[:3])).ravel()
-        return out
+            a = a + mu * (d / np.dot(d, d) ** 1.5 - rb / np.dot(rb, rb) ** 1.5)
+        return np.concatenate((y[3:6], a))
+
+    def rhs_stm(self, t: float, y: np.ndarray) -> np.ndarray:
+        r = y[:3]
+        moon, sun = self.positions(t)
+        n2 = np.dot(r, r)
+        a = -MU_E * r / n2**1.5
+        g = MU_E * (3.0 * np.outer(r, r) / n2**2.5 - np.eye(3) / n2**1.5)
+        for mu, rb in ((MU_M, moon), (MU_S, sun)):
+            d = rb - r
+            m2 = np.dot(d, d)
+            a = a + mu * (d / m2**1.5 - rb / np.dot(rb, rb) ** 1.5)
+            g = g + mu * (3.0 * np.outer(d, d) / m2**2.5 - np.eye(3) / m2**1.5)
+        phi = y[6:].reshape(6, 6)  # STEAP (5.24)-(5.26): dPhi/dt = [[0, I], [G, 0]] Phi
+        return np.concatenate((y[3:6], a, phi[3:].ravel(), (g @ phi[:3]).ravel()))
 
     def propagate(self, x0: np.ndarray, stm: bool = False, tol: float = TOL) -> np.ndarray:
         y0 = np.concatenate((x0, np.eye(6).ravel())) if stm else x0
-        sol = solve_ivp(self.rhs, (ET0, ET0 + SPAN), y0, method="DOP853", rtol=tol, atol=tol)
+        sol = solve_ivp(self.rhs_stm if stm else self.rhs, (ET0, ET0 + SPAN), y0, method="DOP853", rtol=tol,
+                        atol=tol)
         return sol.y[:, -1]
 
 
@@ -122,7 +130,7 @@ def cold_and_warm() -> None:
             print(f"  import + first propagate, STM and ensemble, {label}: {result}")
 
 
-def heyoka_section(kernel: SPK, error, x0s: np.ndarray, repeats: int) -> None:
+def heyoka_section(kernel: SPK, error, x0s: np.ndarray, repeats: int, ours: dict[str, float]) -> None:
     """The same cases with heyoka's Taylor integrator (the design comparison of nbody's docstring).
 
     heyoka's expressions cannot read DE421's records, so the Moon and the Sun enter as Chebyshev
@@ -181,7 +189,8 @@ def heyoka_section(kernel: SPK, error, x0s: np.ndarray, repeats: int) -> None:
         jit = time.perf_counter() - t
         state0 = ta.state.copy()
         t_run, final = best(lambda ta=ta, state0=state0: run(ta, state0), repeats)
-        print(f"  {label:30s} JIT {jit:6.2f} s | run {fmt(t_run)} (error {error(final[:6])})")
+        print(f"  {label:30s} JIT {jit:6.2f} s | run {fmt(t_run)} (error {error(final[:6])}) | "
+              f"ours {t_run / ours[label[1]]:.2f}x faster")
     width = hy.recommended_simd_size()
     t = time.perf_counter()
     batch = hy.taylor_adaptive_batch(ode, np.tile(X0, (width, 1)).T.copy(), time=np.full(width, ET0), tol=TOL,
@@ -200,7 +209,8 @@ def heyoka_section(kernel: SPK, error, x0s: np.ndarray, repeats: int) -> None:
                 batch.propagate_until(np.full(width, t))
 
     t_run, _ = best(ensemble, 3)
-    print(f"  (c) {x0s.shape[0]} copies, batch mode x{width}, 1 thread JIT {jit:6.2f} s | run {fmt(t_run)}")
+    print(f"  (c) {x0s.shape[0]} copies, batch mode x{width}, 1 thread JIT {jit:6.2f} s | run {fmt(t_run)} | "
+          f"ours {t_run / ours['c']:.2f}x faster")
 
 
 def ours() -> NBodyPropagator:
@@ -216,7 +226,7 @@ def main() -> None:
     ap.add_argument("--baseline-runs", type=int, default=20)
     ap.add_argument("--members", type=int, default=1000)
     ap.add_argument("--no-cold", action="store_true")
-    ap.add_argument("--heyoka", action="store_true", help="also time heyoka (Taylor, LLVM) on the same cases")
+    ap.add_argument("--no-heyoka", action="store_true", help="skip heyoka (Taylor, LLVM) even when installed")
     args = ap.parse_args()
     import numba
 
@@ -235,11 +245,11 @@ def main() -> None:
     def error(x: np.ndarray) -> str:
         return f"{np.linalg.norm(x[:3] - reference) * 1e6:6.2f} mm"
 
-    ratios = {}
+    ratios, ours_times = {}, {}
     for case, stm in (("a", False), ("b", True)):
         t_plain, y_plain = best(lambda stm=stm: plain.propagate(X0, stm=stm), max(3, args.repeats // 10))
         t_ours, arc = best(lambda stm=stm: prop.propagate(ET0, X0, ET0 + SPAN, stm=stm), args.repeats)
-        ratios[case] = t_plain / t_ours
+        ratios[case], ours_times[case] = t_plain / t_ours, t_ours
         label = "state only" if case == "a" else "state + 6x6 STM"
         print(f"({case}) {label:17s} plain {fmt(t_plain)} (error {error(y_plain)}) | ours {fmt(t_ours)} "
               f"(error {error(arc.x1)}) | ratio {ratios[case]:7.1f}x" + (
@@ -255,7 +265,7 @@ def main() -> None:
     plain_finals = np.array([plain.propagate(x) for x in x0s[:n]])
     t_plain = (time.perf_counter() - t) * args.members / n
     t_ours, finals = best(lambda: prop.propagate_many(ET0, x0s, ET0 + SPAN), max(3, args.repeats // 10))
-    ratios["c"] = t_plain / t_ours
+    ratios["c"], ours_times["c"] = t_plain / t_ours, t_ours
     diff = np.max(np.linalg.norm(finals[:n, :3] - plain_finals[:, :3], axis=1)) * 1e6
     print(f"(c) {args.members} copies of (a)   plain {fmt(t_plain)} ({n} sequential runs timed, scaled) | "
           f"ours {fmt(t_ours)} (propagate_many) | ratio {ratios['c']:7.1f}x (goal {GOALS['c']:g}x)")
@@ -265,8 +275,14 @@ def main() -> None:
           ", ".join(f"({c}) {ratios[c]:.0f}x >= {g:g}x" for c, g in GOALS.items()))
     if not args.no_cold:
         cold_and_warm()
-    if args.heyoka:
-        heyoka_section(kernel, error, x0s, args.repeats)
+    if args.no_heyoka:
+        return
+    try:
+        import heyoka  # noqa: F401
+    except ImportError:
+        print("heyoka: not installed, its comparison skipped (pip install heyoka, where a wheel exists)")
+        return
+    heyoka_section(kernel, error, x0s, args.repeats, ours_times)
 
 
 if __name__ == "__main__":

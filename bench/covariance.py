@@ -3,9 +3,14 @@ every 10 minutes and a 4-parameter consider set (three range biases and the Moon
 
 Prints the time of `mis` (the covariance mode of a .mis scenario, through the runner) and of a
 straightforward numpy/scipy implementation of the same analysis written here (scipy DOP853
-with a Python right-hand side and jplephem at each call for the state and STM, finite
-differences for the GM column, the partitioned equations with explicit inverses), the
-ratio, and how far apart their final covariances are.
+with a Python right-hand side reading each jplephem segment once per call, the gravity gradient
+only with the STM, finite differences for the GM column, the partitioned equations with explicit
+inverses), the ratios, and how far apart their final covariances are.
+
+mis is timed twice after a warm-up run (numba's compiled kernels and the ephemeris loaded, as in
+any run after the first): cold, with the station-geometry cache (frames.earth_fixed_and_rate's
+memo of the Earth rotation at each measurement epoch) emptied, as a single run sees it; and
+warm, a second run at the same epochs, as every Monte Carlo sample after the first sees it.
 
     python bench/covariance.py
 """
@@ -23,6 +28,7 @@ from scipy.integrate import solve_ivp
 from mis.interpreter.output.recorder import QuietRecorder
 from mis.interpreter.run.execute import run
 from mis.interpreter.frontend.session import check_text
+from mis.stdlib import frames
 from mis.stdlib.frames import earth_fixed_and_rate, geodetic_to_ecef
 
 STATIONS = {  # name: (lat, lon, alt) deg, deg, km
@@ -87,28 +93,29 @@ class Plain:
     def __init__(self):
         self.k = SPK.open(str(files("skyfield_data").joinpath("data/de421.bsp")))
 
-    def pos(self, body, et):
+    def positions(self, et):
+        """The Moon and the Sun relative to the Earth: each DE421 segment read once."""
         jd2 = et / 86400.0
-        earth = self.k[0, 3].compute(2451545.0, jd2) + self.k[3, 399].compute(2451545.0, jd2)
-        if body == "Moon":
-            p = self.k[0, 3].compute(2451545.0, jd2) + self.k[3, 301].compute(2451545.0, jd2)
-        else:
-            p = self.k[0, 10].compute(2451545.0, jd2)
-        return p - earth
+        emb, earth = self.k[0, 3].compute(2451545.0, jd2), self.k[3, 399].compute(2451545.0, jd2)
+        moon = self.k[3, 301].compute(2451545.0, jd2) - earth
+        return moon, self.k[0, 10].compute(2451545.0, jd2) - emb - earth
 
     def rhs(self, t, y, gm_moon):
         r = y[:3]
+        stm = y.size > 6
         a = -GM["Earth"] * r / np.linalg.norm(r) ** 3
-        g = -GM["Earth"] * (np.eye(3) / np.linalg.norm(r) ** 3 - 3 * np.outer(r, r) / np.linalg.norm(r) ** 5)
-        for body, mu in (("Moon", gm_moon), ("Sun", GM["Sun"])):
-            rb = self.pos(body, t)
+        if stm:
+            n = np.linalg.norm(r)
+            g = -GM["Earth"] * (np.eye(3) / n**3 - 3 * np.outer(r, r) / n**5)
+        for rb, mu in zip(self.positions(t), (gm_moon, GM["Sun"]), strict=True):
             d = rb - r
             nd = np.linalg.norm(d)
             a = a + mu * (d / nd**3 - rb / np.linalg.norm(rb) ** 3)
-            g = g - mu * (np.eye(3) / nd**3 - 3 * np.outer(d, d) / nd**5)
+            if stm:
+                g = g - mu * (np.eye(3) / nd**3 - 3 * np.outer(d, d) / nd**5)
         out = np.empty_like(y)
         out[:3], out[3:6] = y[3:6], a
-        if y.size > 6:
+        if stm:
             phi = y[6:].reshape(6, 6)
             amat = np.zeros((6, 6))
             amat[:3, 3:], amat[3:, :3] = np.eye(3), g
@@ -177,16 +184,20 @@ def plain() -> tuple[float, np.ndarray, int]:
 
 
 def main() -> None:
-    ours()  # warm: compilation and caches are not what this measures
-    t_ours, p_ours, n_ours = ours()
+    ours()  # warm-up: numba's compiled kernels and the ephemeris are not what this measures
+    frames._earth_fixed_cached.cache_clear()
+    t_cold, p_ours, n_ours = ours()
+    t_warm, p_warm, _ = ours()
+    assert np.array_equal(p_ours, p_warm)
     t_plain, p_plain, n_plain = plain()
     scale = np.sqrt(np.outer(np.diag(p_plain), np.diag(p_plain)))
     diff = np.max(np.abs(p_ours - p_plain) / scale)
     print("5-day translunar covariance, 3 stations every 10 min, 4 consider parameters")
     print(f"  measurements processed   mis {n_ours}   plain {n_plain}")
     print(f"  plain numpy/scipy        {t_plain:8.3f} s")
-    print(f"  mis covariance mode      {t_ours:8.3f} s")
-    print(f"  ratio (plain / mis)      {t_plain / t_ours:8.1f} x")
+    print(f"  mis covariance mode      {t_cold:8.3f} s cold station-geometry cache (a single run)")
+    print(f"                           {t_warm:8.3f} s warm (a second run at the same epochs)")
+    print(f"  ratio (plain / mis)      {t_plain / t_cold:8.1f} x cold, {t_plain / t_warm:.1f} x warm")
     print(f"  final covariance, largest difference relative to sqrt(Pii Pjj): {diff:.2e}")
 
 

@@ -1,5 +1,6 @@
 """Language-server latency on a 2000-line scenario: didChange -> publishDiagnostics, and a
-completion round trip, against the 100 ms goal of issue 8.
+completion round trip, against the goals of issue 17 (goal 4): diagnostics under 30 ms median,
+completion under 10 ms median (issue 8's goal was 100 ms for both).
 
     python bench/lsp.py [--lines 2000] [--repeats 15] [--server "mis lsp"]
 
@@ -7,10 +8,10 @@ It generates a valid scenario of about `--lines` lines (a mission, a spacecraft,
 maneuvers with non-ASCII comments, a termination), starts the server over stdio, opens the
 file, then repeatedly edits one number in the middle of the file (after a pause longer than
 the server's debounce, as a user pausing after an edit) and times the diagnostics; and
-times completion requests at several places. It prints medians and the ratio to the goal.
-It also times an edit that makes a syntax error (the error is recovered from within its
-top-level chunk and every unchanged chunk is reused, as `mis check` parses chunk by chunk), and a burst of edits 30 ms apart, timed
-from the last one, which includes the debounce by design.
+times completion requests at several places. It prints medians, the ratio to each goal and
+met/missed. It also times an edit that makes a syntax error (the error is recovered from within
+its top-level chunk and every unchanged chunk is reused, as `mis check` parses chunk by chunk),
+and a burst of edits 30 ms apart, timed from the last one, which includes the debounce by design.
 
 Talks plain JSON-RPC over the pipes, so the timings include only the server's own work and
 the transport.
@@ -27,7 +28,7 @@ import sys
 import time
 from pathlib import Path
 
-GOAL_MS = 100.0
+GOALS_MS = {"change": 30.0, "completion": 10.0}  # issue 17, goal 4: medians
 
 
 def scenario(lines: int) -> str:
@@ -246,14 +247,15 @@ def main() -> None:
         ("change", "didChange -> publishDiagnostics"),
         ("completion", "completion round trip"),
     ):
-        ms = r[f"{key}_ms"]
+        ms, goal = r[f"{key}_ms"], GOALS_MS[key]
         print(
             f"{label:34s} median {ms:7.1f} ms  max {r[f'{key}_max_ms']:7.1f} ms  "
-            f"= {ms / GOAL_MS:.2f} x the {GOAL_MS:.0f} ms goal"
+            f"= {ms / goal:.2f} x the {goal:.0f} ms goal: {'met' if ms < goal else 'missed'}"
         )
     print(
         f"{'an edit making a syntax error':34s} median {r['broken_ms']:7.1f} ms  "
-        f"= {r['broken_ms'] / GOAL_MS:.2f} x the goal (only the edited chunk is parsed again)"
+        f"= {r['broken_ms'] / GOALS_MS['change']:.2f} x the diagnostics goal "
+        "(only the edited chunk is parsed again)"
     )
     print(
         f"{'burst (5 edits 30 ms apart)':34s} median {r['burst_ms']:7.1f} ms after the last edit "

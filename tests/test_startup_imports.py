@@ -14,7 +14,8 @@ NUMERIC = ("numpy", "scipy", "cvxpy", "numba")
 
 def _modules(code: str) -> set[str]:
     code += "\nprint('\\n'.join(sorted(sys.modules)))\n"
-    run = subprocess.run([sys.executable, "-c", "import sys\n" + code], capture_output=True, text=True, timeout=120)
+    run = subprocess.run([sys.executable, "-c", "import sys\n" + code], capture_output=True, text=True,
+                         timeout=120)
     assert run.returncode == 0, run.stderr
     return set(run.stdout.split())
 
@@ -22,7 +23,8 @@ def _modules(code: str) -> set[str]:
 def test_mis_check_imports_nothing_numeric():
     scenario = ROOT / "scenarios" / "translunar_coast.mis"
     loaded = _modules("from mis.interpreter.cli import app\n"
-                      f"try:\n    app(['check', {str(scenario)!r}])\nexcept SystemExit as e:\n    assert not e.code\n")
+                      f"try:\n    app(['check', {str(scenario)!r}])\n"
+                      "except SystemExit as e:\n    assert not e.code\n")
     assert not {m for m in loaded if m.split(".")[0] in NUMERIC}
 
 

@@ -27,12 +27,16 @@ def _stderr(text: str) -> None:
 
 
 class CompileNotice(event.Listener):
-    """Writes MESSAGE at the first compile of a mis kernel, then one line per kernel compiled
-    from outside (its helpers, compiled on the way, are counted in it)."""
+    """Writes MESSAGE at the first compile of a mis kernel, then a progress line when a kernel
+    called from Python is compiled, or a helper compiled on its way at least EVERY_S after the
+    last line."""
+
+    EVERY_S = 5.0
 
     def __init__(self, write: Callable[[str], None]):
         self.write = write
         self.started: float | None = None
+        self.last_line = 0.0
         self.depth = 0
         self.compiled = 0
 
@@ -54,10 +58,12 @@ class CompileNotice(event.Listener):
             return
         self.depth -= 1
         self.compiled += 1
-        if self.depth > 0:
+        now = time.perf_counter()
+        if self.depth > 0 and now - self.last_line < self.EVERY_S:
             return
+        self.last_line = now
         name = ev.data["dispatcher"].py_func.__qualname__
-        elapsed = time.perf_counter() - (self.started or 0.0)
+        elapsed = now - (self.started or now)
         self.write(f"  {self.compiled} kernels compiled (last {name}), {elapsed:.0f} s so far")
 
 

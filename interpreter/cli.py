@@ -145,6 +145,9 @@ def run(
     scenario = checked.loaded.scenario
     run_mode = mode.value if mode is not None else scenario.mission.mode
 
+    # the first run after an install compiles for ~1 min: the propagators package says so as it
+    # is imported, here and in Monte Carlo workers (stdlib/propagators/compile_notice.py)
+    os.environ.setdefault("MIS_COMPILE_NOTICE", "1")
     from mis.interpreter.run.runner import skip_warnings, unsupported
 
     refused = unsupported(scenario, run_mode)
@@ -156,9 +159,6 @@ def run(
 
     from mis.interpreter.run.execute import run as execute
     from mis.interpreter.run.progress import ProgressRecorder
-    from mis.stdlib.propagators.compile_notice import announce
-
-    announce(_err)  # the first run after an install compiles the propagator for ~1 min: say so at once
 
     mc_block = scenario.montecarlo
     seed = seed if seed is not None else (mc_block.seed if mc_block else 0)

@@ -74,10 +74,8 @@ def test_compile_cache_is_reused_after_a_wheel_install(tmp_path):
     r = subprocess.run([a for a in args if a], capture_output=True, text=True, timeout=600)
     assert r.returncode == 0, r.stderr
     env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "NUMBA_CACHE_DIR")}
-    env["XDG_CACHE_HOME"] = str(tmp_path / "user-cache")
-    probe = ("from mis.stdlib.propagators.compile_notice import compile_notice\n"
-             "from mis.stdlib import kepler\n"
-             "with compile_notice():\n    kepler._stumpff_series(0.1, 2)\n")
+    env["XDG_CACHE_HOME"], env["MIS_COMPILE_NOTICE"] = str(tmp_path / "user-cache"), "1"
+    probe = "import mis.stdlib.propagators\nfrom mis.stdlib import kepler\nkepler._stumpff_series(0.1, 2)\n"
     runs = [subprocess.run([str(python), "-c", probe], capture_output=True, text=True, cwd=tmp_path, env=env,
                            timeout=300) for _ in range(2)]
     assert all(run.returncode == 0 for run in runs), runs[0].stderr + runs[1].stderr

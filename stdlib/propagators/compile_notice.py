@@ -6,10 +6,15 @@ cache folder (numba's fallback, ~/.cache/numba or $XDG_CACHE_HOME/numba; NUMBA_C
 both). That first compile takes about a minute on 2 cores and, unannounced, looks like a hang.
 numba raises a "numba:compile" event only when a kernel is not found in the cache, so listening
 to it says at once what is happening, and nothing at all on the later runs.
+
+`mis run` sets ENV; the propagators package then announces in every process that imports it, so
+the spawned Monte Carlo workers (which inherit the environment) say so too when they compile.
 """
 
 from __future__ import annotations
 
+import multiprocessing
+import os
 import sys
 import time
 from collections.abc import Callable, Iterator
@@ -19,11 +24,14 @@ from numba.core import event
 
 # measured on a 2-core machine: `mis run scenarios/translunar_coast.mis` with an empty cache
 ESTIMATE_S = 60
+ENV = "MIS_COMPILE_NOTICE"
 MESSAGE = f"mis: compiling the propagator once (about {ESTIMATE_S} s); later runs start at once"
 
 
 def _stderr(text: str) -> None:
-    print(text, file=sys.stderr, flush=True)
+    """stderr, each line marked with the worker it comes from in a spawned (Monte Carlo) worker."""
+    worker = f"[worker {os.getpid()}] " if multiprocessing.parent_process() is not None else ""
+    print(worker + text, file=sys.stderr, flush=True)
 
 
 class CompileNotice(event.Listener):

@@ -14,12 +14,12 @@ from mis.stdlib.propagators.integrators import drop_stale_cache
 
 ROOT = Path(__file__).resolve().parents[2]
 
-# one small cached mis kernel, compiled (or loaded) inside the notice
+# one small cached mis kernel, compiled (or loaded) in a process where the notice is on, as
+# `mis run` turns it on (MIS_COMPILE_NOTICE, read when the propagators package is imported)
 PROBE = """
-from mis.stdlib.propagators.compile_notice import compile_notice
+import mis.stdlib.propagators
 from mis.stdlib import kepler
-with compile_notice():
-    kepler._stumpff_series(0.1, 2)
+kepler._stumpff_series(0.1, 2)
 """
 
 
@@ -31,7 +31,8 @@ def _run_probe(python: str, env: dict[str, str], cwd: Path) -> str:
 
 def test_second_process_reuses_the_compile_cache(tmp_path):
     path = os.pathsep.join(p for p in (str(ROOT / "src"), os.environ.get("PYTHONPATH", "")) if p)
-    env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path / "cache"), "PYTHONPATH": path}
+    env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path / "cache"), "PYTHONPATH": path,
+           "MIS_COMPILE_NOTICE": "1"}
     first = _run_probe(sys.executable, env, tmp_path)
     assert MESSAGE in first and "kernels compiled" in first
     assert _run_probe(sys.executable, env, tmp_path) == ""

@@ -3,7 +3,8 @@
 The compiled propagator (integrators.py, forces.py, kepler.py) is compiled once per install and
 kept in numba's on-disk cache: next to the sources when that folder is writable, else in the user
 cache folder (numba's fallback, ~/.cache/numba or $XDG_CACHE_HOME/numba; NUMBA_CACHE_DIR overrides
-both). That first compile takes about a minute on 2 cores and, unannounced, looks like a hang.
+both). That first compile takes half a minute or more on 2 cores and, unannounced, looks like
+a hang.
 numba raises a "numba:compile" event only when a kernel is not found in the cache, so listening
 to it says at once what is happening, and nothing at all on the later runs.
 
@@ -22,8 +23,9 @@ from contextlib import contextmanager
 
 from numba.core import event
 
-# measured on a 2-core machine: `mis run scenarios/translunar_coast.mis` with an empty cache
-ESTIMATE_S = 60
+# `mis run scenarios/translunar_coast.mis` with an empty cache on a shared 2-core machine compiled
+# for 19 s (load 1.6), 27-33 s (load 2.5) and 46 s (load 6); the progress lines say the rest
+ESTIMATE_S = 30
 ENV = "MIS_COMPILE_NOTICE"
 MESSAGE = f"mis: compiling the propagator once (about {ESTIMATE_S} s); later runs start at once"
 

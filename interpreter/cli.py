@@ -145,9 +145,7 @@ def run(
     scenario = checked.loaded.scenario
     run_mode = mode.value if mode is not None else scenario.mission.mode
 
-    # the first run after an install compiles for ~30 s: the propagators package says so as it
-    # is imported, here and in Monte Carlo workers (stdlib/propagators/compile_notice.py)
-    os.environ.setdefault("MIS_COMPILE_NOTICE", "1")
+    os.environ.setdefault("MIS_COMPILE_NOTICE", "1")  # a first run says it compiles (propagators/compile_notice.py)
     from mis.interpreter.run.runner import skip_warnings, unsupported
 
     refused = unsupported(scenario, run_mode)

@@ -141,6 +141,7 @@ def run(
     scenario = checked.loaded.scenario
     run_mode = mode.value if mode is not None else scenario.mission.mode
 
+    os.environ.setdefault("MIS_COMPILE_NOTICE", "1")  # a first run says it compiles (propagators/compile_notice.py)
     from mis.interpreter.run.runner import skip_warnings, unsupported
 
     refused = _unsupported(unsupported, scenario, run_mode)

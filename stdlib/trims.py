@@ -34,7 +34,6 @@ import math
 from dataclasses import dataclass, replace
 
 import numpy as np
-from scipy.optimize import brentq, minimize_scalar
 
 from mis.stdlib.burns import fuel_for_dv
 from mis.stdlib.conics import Elements, cartesian_to_keplerian, eccentricity_vector, time_since_periapsis
@@ -197,6 +196,8 @@ def optimal_omega1(v_t1: float, n: float, sigma: float) -> float:
     f_lo, f_hi = slope(lo), slope(hi)
     candidates = [lo, hi]
     if f_lo * f_hi <= 0.0:
+        from scipy.optimize import brentq  # lazily: mis run starts faster
+
         candidates.append(brentq(slope, lo, hi, xtol=1e-15, rtol=1e-15))
     return min(candidates, key=lambda w1: sun_dv_normalised(0.0, v_t1, n, w1, sigma)[0])
 
@@ -308,6 +309,8 @@ def sun_transfer_best(mu: float, x, r_d: float, i_d: float, *, pole=Z, n_grid: i
         def cost(t: float) -> float:
             s = _sun_after(mu, x, r_d, i_d, pole, t % period)
             return s.dv if s is not None else math.inf
+
+        from scipy.optimize import minimize_scalar  # lazily: mis run starts faster
 
         opt = minimize_scalar(cost, bounds=(times[k] - step, times[k] + step), method="bounded",
                               options={"xatol": 1e-6 * step})

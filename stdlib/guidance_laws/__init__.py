@@ -104,6 +104,14 @@ def declare(module: str, name: str, doc: str, params: tuple[Param, ...] = (), *,
     return PluginSpec("law", name, doc, f"{module}:solve", params, equivalent=equivalent, linear=linear)
 
 
+def solve_linear(request: Request) -> Solution:
+    """A linear law's solution: ΔV̂ = Γ δX̂ (STEAP (7.24)) of the estimated deviation from the
+    targeted nominal, completed nonlinearly in a simulated sample (Request.completed); zero on the
+    nominal. The linear laws (fta, b_plane_2, b_plane_3) differ only in their policy."""
+    dv, completion = request.completed()
+    return Solution(dv, report={} if completion is None else {"completion": completion})
+
+
 def discover() -> tuple[PluginSpec, ...]:
     """The laws of this package, one per public module, in name order."""
     found = []

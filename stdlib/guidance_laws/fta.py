@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from mis.stdlib.guidance_laws import Request, Solution, declare
+from mis.stdlib.guidance_laws import declare, solve_linear
 
 PLUGIN = declare(
     __name__, "fta",
@@ -10,9 +10,4 @@ PLUGIN = declare(
     'position deviation at the nominal t_CA, Γ = [−φ2⁻¹φ1 | −I] (7.28).',
     (), equivalent="fta", linear=True)
 
-
-def solve(request: Request) -> Solution:
-    """ΔV̂ = Γ δX̂ (STEAP (7.24)) of the estimated deviation from the targeted nominal, completed
-    nonlinearly in a simulated sample (Request.completed); zero on the nominal."""
-    dv, completion = request.completed()
-    return Solution(dv, report={} if completion is None else {"completion": completion})
+solve = solve_linear

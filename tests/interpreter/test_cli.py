@@ -312,6 +312,7 @@ def test_schema_matches_the_committed_copy():
     assert json.loads(r.stdout) == committed, "schema/mis.schema.json is stale: run `mis schema > schema/mis.schema.json`"
 
 
+@pytest.mark.slow
 def test_export_validates_against_the_schema_and_runs_the_same(tmp_path):
     r = mis("export", str(SCENARIOS / "two_body.mis"), "--format", "json")
     assert r.returncode == 0, r.stderr
@@ -327,6 +328,7 @@ def test_export_validates_against_the_schema_and_runs_the_same(tmp_path):
     assert sa == sb
 
 
+@pytest.mark.slow
 def test_default_run_uses_the_shipped_example(tmp_path):
     r = mis("run", cwd=tmp_path)
     assert r.returncode == 0, r.stderr

@@ -32,6 +32,8 @@ from mis.stdlib.environment import Environment
 from mis.stdlib.ephemeris import Ephemeris
 from mis.stdlib.frames import ARCSEC, ecliptic_j2000
 
+pytestmark = pytest.mark.slow  # runs scenarios end to end: not in the quick set (-m 'not slow')
+
 MIS = Path(sys.executable).parent / "mis"
 T_2026 = 8.25e8  # ET s, 2026-02-23
 X0 = [6575.751741, 95.812467, -149.113609, -0.2579063372, 9.5985733866, -5.2058632211]

@@ -21,6 +21,8 @@ from mis.stdlib.environment import Environment
 from mis.stdlib.ephemeris import Ephemeris
 from mis.stdlib.frames import ARCSEC
 
+pytestmark = pytest.mark.slow  # runs scenarios end to end: not in the quick set (-m 'not slow')
+
 T_2026 = 8.25e8  # ET s, 2026-02-23
 WINDOW = (T_2026, T_2026 + 30 * 86400.0)
 DELTAS = {

@@ -12,6 +12,8 @@ import pytest
 from mis.interpreter.run.execute import run
 from mis.interpreter.frontend.session import check_file, check_text
 
+pytestmark = pytest.mark.slow  # runs scenarios end to end: not in the quick set (-m 'not slow')
+
 ROOT = Path(__file__).resolve().parents[2]
 
 

@@ -11,6 +11,8 @@ from mis.interpreter.run.execute import run
 from mis.interpreter.frontend.session import check_text
 from mis.interpreter.montecarlo.statistics import chi2_ppf
 
+pytestmark = pytest.mark.slow  # runs scenarios end to end: not in the quick set (-m 'not slow')
+
 HEADER = '''mission "midcourse" {{
   epoch 2026-02-28T16:27:47.799 UTC
   propagator nbody {{ bodies [Earth, Moon, Sun] }}

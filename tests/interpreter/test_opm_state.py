@@ -88,6 +88,7 @@ def checked_errors(path: Path) -> list[dict]:
     return json.loads(r.stdout)["files"][0]["diagnostics"]
 
 
+@pytest.mark.slow
 def test_an_opm_runs_as_the_cartesian_state_it_was_written_from(tmp_path):
     write(tmp_path, "data/injection.opm", opm_text())
     cartesian = run_final(write(tmp_path, "cartesian.mis", scenario(CARTESIAN)), tmp_path / "out_c")

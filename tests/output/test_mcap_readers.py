@@ -17,6 +17,8 @@ from output_support import mis
 
 from mis.stdlib.bodies import BODIES
 
+pytestmark = pytest.mark.slow  # runs scenarios end to end: not in the quick set (-m 'not slow')
+
 
 @functools.cache
 def python_reader(path) -> dict:

@@ -14,6 +14,8 @@ from output_support import SCENARIOS, mis
 
 from mis.stdlib.timescales import to_et
 
+pytestmark = pytest.mark.slow  # runs scenarios end to end: not in the quick set (-m 'not slow')
+
 EPOCH = re.compile(r"\d{4}-(\d{2}-\d{2}|\d{3})T\d{2}:\d{2}:\d{2}(\.\d+)?Z?$")
 HEADER_KEYS = {"CCSDS_OEM_VERS", "COMMENT", "CREATION_DATE", "ORIGINATOR", "MESSAGE_ID"}
 META_REQUIRED = ("OBJECT_NAME", "OBJECT_ID", "CENTER_NAME", "REF_FRAME", "TIME_SYSTEM", "START_TIME",

@@ -22,6 +22,8 @@ from astropy.time import Time  # noqa: E402
 
 from mis.stdlib.timescales import to_et  # noqa: E402
 
+pytestmark = pytest.mark.slow  # runs scenarios end to end: not in the quick set (-m 'not slow')
+
 LUNAR = '''mission "Lunar orbit OEM" {{
   epoch 2026-03-01T00:00:00 UTC
   propagator nbody {{ center Moon; bodies [Moon, Earth, Sun]; rtol 1e-12; atol 1e-12 }}

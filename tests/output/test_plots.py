@@ -19,6 +19,8 @@ from mis.interpreter.output.mcap_recorder import McapRecorder
 from mis.stdlib.kepler import kepler_step
 from mis.stdlib.timescales import et_to_iso, to_et
 
+pytestmark = pytest.mark.slow  # runs scenarios end to end: not in the quick set (-m 'not slow')
+
 pytest.importorskip("matplotlib", reason="the plots extra (matplotlib) is not installed")
 
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"

@@ -25,6 +25,8 @@ class Environment:
     soi_radii: Mapping[str, float] = field(default_factory=dict)
     # (t0, t1) ET s: the span a run can reach, where `shifted` refits an ephemeris (None: all of it)
     window: tuple[float, float] | None = None
+    # the Earth orientation model of the ground stations (mis.stdlib.frames.EARTH_ORIENTATION_MODELS)
+    earth_orientation: str = "iau2006"
 
     def body(self, name: str) -> Body:
         return BODIES[name]

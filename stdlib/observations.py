@@ -89,9 +89,13 @@ class _Ground(_Base):
         return out
 
     def observe(self, et: float, x: np.ndarray, earth: tuple[np.ndarray, np.ndarray] | None = None) -> Observation | str:
-        """`earth`: the Earth-fixed rotation and rate at `et` (shared by the stations of an epoch)."""
+        """`earth`: the Earth-fixed rotation and rate at `et` (shared by the stations of an epoch, in
+        the default model); recomputed in the model of this measurement's environment if that is
+        another (`earth_orientation iau1976`)."""
         site: GroundSite = self.refs["station"]
-        earth = earth_fixed_and_rate(et) if earth is None else earth
+        model = self.env.earth_orientation if self.env is not None else "iau2006"
+        if earth is None or model != "iau2006":
+            earth = earth_fixed_and_rate(et, model=model)
         vis = mm.visibility(x, site.station, et, site.min_elevation, earth=earth)
         if not vis.visible:
             return vis.reason

@@ -26,6 +26,7 @@ def environment(s: Scenario) -> Environment:
     """The assumed world's environment: the mission's ephemeris and the scenario's body constants."""
     return Environment(
         Ephemeris(s.mission.ephemeris),
+        earth_orientation=s.mission.earth_orientation,
         gm_values={b.name: b.gm for b in s.bodies if b.gm is not None},
         radii={b.name: b.radius for b in s.bodies if b.radius is not None},
         soi_radii={b.name: b.soi_radius for b in s.bodies if b.soi_radius is not None},

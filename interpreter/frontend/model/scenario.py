@@ -85,6 +85,10 @@ class Mission(MisModel):
     ephemeris: Literal["de421", "de440"] = Field(
         "de421", description="Planetary ephemeris: `de421` (1899-07-29 to 2053-10-09, shipped with mis) or "
         "`de440` (1549-12-31 to 2650-01-25, the current JPL standard; `pip install '.[de440]'`).")
+    earth_orientation: Literal["iau2006", "iau1976"] = Field(
+        "iau2006", description="Earth orientation of the ground stations: `iau2006` (IAU 2006/2000A with "
+        "UT1-UTC and polar motion from the NAIF EOP kernels) or `iau1976`, the STEAP-era model (IAU 1976 "
+        "precession, IAU 1980 nutation, UT1 = UTC, no polar motion), for reproducing old numbers.")
     propagator: PropagatorSpec = Field(  # type: ignore[valid-type]
         default_factory=lambda: plugins.params_model("propagator", "nbody")(plugin="nbody"),
         description="The propagator plugin and its parameters, e.g. `propagator nbody { bodies [Earth, Moon, Sun] }`.",

@@ -15,6 +15,8 @@ from mis.interpreter.run.execute import run
 from mis.interpreter.frontend.session import check_file, check_text
 from mis.stdlib.timescales import to_et
 
+pytestmark = pytest.mark.slow  # runs scenarios end to end: not in the quick set (-m 'not slow')
+
 ROOT = Path(__file__).resolve().parents[2]
 
 

@@ -120,6 +120,7 @@ def run(
     """Run a scenario; write OUT/run.mcap and OUT/summary.json."""
     from mis.interpreter.frontend.session import check_file
 
+    os.environ.setdefault("MIS_COMPILE_NOTICE", "1")  # a first run says it compiles (propagators/compile_notice.py)
     if plots:
         from mis.interpreter.output.plots import INSTALL_HINT, available
 
@@ -145,7 +146,6 @@ def run(
     scenario = checked.loaded.scenario
     run_mode = mode.value if mode is not None else scenario.mission.mode
 
-    os.environ.setdefault("MIS_COMPILE_NOTICE", "1")  # a first run says it compiles (propagators/compile_notice.py)
     from mis.interpreter.run.runner import skip_warnings, unsupported
 
     refused = unsupported(scenario, run_mode)

@@ -183,6 +183,8 @@ def optimal_omega1(v_t1: float, n: float, sigma: float) -> float:
     bracketed between the ends, where the slope has opposite signs."""
     if sigma == 0.0:
         return 0.0
+    from scipy.optimize import brentq  # lazily: mis run starts faster
+
     rho1, rho2 = math.sqrt(2.0 * n / (n + 1.0)), math.sqrt(2.0 / (n + 1.0))
 
     def slope(w1: float) -> float:
@@ -194,8 +196,6 @@ def optimal_omega1(v_t1: float, n: float, sigma: float) -> float:
     f_lo, f_hi = slope(lo), slope(hi)
     if f_lo * f_hi > 0.0:
         return lo if abs(f_lo) < abs(f_hi) else hi
-    from scipy.optimize import brentq  # lazily: mis run starts faster
-
     return brentq(slope, lo, hi, xtol=1e-15, rtol=1e-15)
 
 

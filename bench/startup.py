@@ -37,7 +37,9 @@ RUN_GOAL = 5.0
 def mis_command() -> list[str]:
     """The installed `mis` script when it sits beside this interpreter, else `python -m`."""
     script = Path(sys.executable).with_name("mis")
-    return [sys.executable, str(script)] if script.is_file() else [sys.executable, "-m", "mis.interpreter.cli"]
+    if script.is_file():
+        return [sys.executable, str(script)]
+    return [sys.executable, "-m", "mis.interpreter.cli"]
 
 
 def environment() -> dict[str, str]:
@@ -67,7 +69,8 @@ def import_times(stderr: str) -> dict[str, float]:
 
 
 def median_imports(cmd: list[str], env, cwd, repeats: int) -> tuple[float, dict[str, float]]:
-    runs = [import_times(wall([cmd[0], "-X", "importtime", *cmd[1:]], env, cwd)[1].stderr) for _ in range(repeats)]
+    timed = [cmd[0], "-X", "importtime", *cmd[1:]]
+    runs = [import_times(wall(timed, env, cwd)[1].stderr) for _ in range(repeats)]
     totals = [sum(r.values()) for r in runs]
     names = {n for r in runs for n in r}
     return statistics.median(totals), {n: statistics.median(r.get(n, 0.0) for r in runs) for n in names}
@@ -83,7 +86,8 @@ def main() -> None:
     ap.add_argument("--top", type=int, default=8, help="how many top-level imports to list per command")
     args = ap.parse_args()
     env, mis = environment(), mis_command()
-    print(f"start-up, median of {args.repeats} processes; {os.cpu_count()} CPUs, load {os.getloadavg()[0]:.2f}; "
+    print(f"start-up, median of {args.repeats} processes; {os.cpu_count()} CPUs, "
+          f"load {os.getloadavg()[0]:.2f}; "
           f"mis as: {' '.join(Path(c).name for c in mis)}")
     with tempfile.TemporaryDirectory() as tmp:
         cwd = Path(tmp)
@@ -99,7 +103,8 @@ def main() -> None:
             imports[label] = total
             largest = sorted(top.items(), key=lambda kv: -kv[1])[:args.top]
             print(f"{label:14s} imports {total:6.3f} s: " + ", ".join(f"{n} {s:.3f}" for n, s in largest))
-        bare = statistics.median(wall([sys.executable, "-c", "pass"], env, cwd)[0] for _ in range(args.repeats))
+        bare = statistics.median(wall([sys.executable, "-c", "pass"], env, cwd)[0]
+                                 for _ in range(args.repeats))
         times = {label: statistics.median(wall(cmd, env, cwd)[0] for _ in range(args.repeats))
                  for label, cmd in commands.items()}
         plain_runs = [wall([sys.executable, str(PLAIN)], env, cwd) for _ in range(args.repeats)]
@@ -112,7 +117,8 @@ def main() -> None:
           f"radius {ours['elements']['rp_km']:.4f} vs {theirs['rp_km']:.4f} km")
     ratio = t_plain / times["mis run"]
     goals = [
-        (f"mis check imports {imports['mis check']:.3f} s < {IMPORT_GOAL_S} s", imports["mis check"] < IMPORT_GOAL_S),
+        (f"mis check imports {imports['mis check']:.3f} s < {IMPORT_GOAL_S} s",
+         imports["mis check"] < IMPORT_GOAL_S),
         (f"mis --version imports {imports['mis --version']:.3f} s < {IMPORT_GOAL_S} s",
          imports["mis --version"] < IMPORT_GOAL_S),
         (f"mis run of the coast {ratio:.2f}x the plain scipy process >= {RUN_GOAL:g}x", ratio >= RUN_GOAL),

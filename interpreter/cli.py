@@ -120,7 +120,7 @@ def run(
     """Run a scenario; write OUT/run.mcap and OUT/summary.json."""
     from mis.interpreter.frontend.session import check_file
 
-    os.environ.setdefault("MIS_COMPILE_NOTICE", "1")  # a first run says it compiles (propagators/compile_notice.py)
+    os.environ.setdefault("MIS_COMPILE_NOTICE", "1")  # a first run says it compiles (compile_notice.py)
     if plots:
         from mis.interpreter.output.plots import INSTALL_HINT, available
 

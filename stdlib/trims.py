@@ -185,6 +185,8 @@ def optimal_omega1(v_t1: float, n: float, sigma: float) -> float:
     is concave, the root its maximum, and the optimum the one-impulse plane change at an end."""
     if sigma == 0.0:
         return 0.0
+    from scipy.optimize import brentq  # lazily: mis run starts faster
+
     rho1, rho2 = math.sqrt(2.0 * n / (n + 1.0)), math.sqrt(2.0 / (n + 1.0))
 
     def slope(w1: float) -> float:
@@ -196,8 +198,6 @@ def optimal_omega1(v_t1: float, n: float, sigma: float) -> float:
     f_lo, f_hi = slope(lo), slope(hi)
     candidates = [lo, hi]
     if f_lo * f_hi <= 0.0:
-        from scipy.optimize import brentq  # lazily: mis run starts faster
-
         candidates.append(brentq(slope, lo, hi, xtol=1e-15, rtol=1e-15))
     return min(candidates, key=lambda w1: sun_dv_normalised(0.0, v_t1, n, w1, sigma)[0])
 

@@ -59,7 +59,7 @@ def test_raeb_zero_iterate_meets_its_arrival_targets(raeb):
     assert z["arrival"]["inclination_deg"] == pytest.approx(116.5, abs=1e-3)
     assert z["arrival"]["c3_km2_s2"] == pytest.approx(0.62, abs=1e-3)
     assert z["arrival"]["utc"].startswith("1973-06-15T05:1")
-    t0, x0 = rec.by_vehicle["rae_b"][0]  # the injection, before the 1-min dispersion
+    t0, x0 = rec.states["rae_b"][0]  # the injection, before the 1-min dispersion
     assert t0 == result.events[0]["et"]
     ref = closest_approach(t0, x0)
     inclination = math.degrees(ref.inclination(ref.t_soi))  # the zero iterate's equator: of t_SI
@@ -85,7 +85,7 @@ def test_raeb_midcourse_retargets_the_perturbed_arrival(raeb):
     assert loi["elements"]["rp_km"] == pytest.approx(2838.0, abs=0.1)
     # and the state after mc1 re-flown by the independent integrator arrives there too
     _, rec = raeb
-    ref = closest_approach(mc1["et"], state_after(rec.by_vehicle["rae_b"], mc1["et"]))
+    ref = closest_approach(mc1["et"], state_after(rec.states["rae_b"], mc1["et"]))
     inclination = math.degrees(ref.inclination(mc1["et"]))  # the law's equator: of the midcourse epoch
     print(f"re-flown from mc1: r_ca {ref.r_ca:.4f} km, i {inclination:.5f} deg, "
           f"t_ca - loi {ref.t_ca - loi['et']:.3f} s")
@@ -231,7 +231,7 @@ def test_a_plane_change_of_a_circle_costs_2_v_sin_half_angle_at_the_node(method)
     assert [b["name"] for b in burns] == ["tilt_depart", "tilt_arrive"]
     trim = next(e for e in result.events if e["name"] == "tilt")
     assert burns[0]["et"] > trim["et"] + 600.0  # it waited for the node
-    (_, x0), (_, x1) = rec.by_vehicle["sc"][0], rec.by_vehicle["sc"][-1]
+    (_, x0), (_, x1) = rec.states["sc"][0], rec.states["sc"][-1]
     h0, h1 = np.cross(x0[:3], x0[3:]), np.cross(x1[:3], x1[3:])
     theta = math.acos(float(h0 @ h1) / float(np.linalg.norm(h0) * np.linalg.norm(h1)))
     assert math.degrees(theta) == pytest.approx(3.0, abs=2e-3)  # less the lunar pole's motion over hours

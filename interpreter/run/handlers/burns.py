@@ -42,7 +42,9 @@ class ScheduledBurn(EventBase):
 def schedule_burn(ctx: RunContext, parent: Node, label: str, et: float, dv: np.ndarray, **fields: Any) -> Node:
     """Add a burn node at `et` to the graph, ordered after its parent at equal epochs."""
     name = f"{parent.name}_{label}"
-    event = ScheduledBurn(name=name, time=TimeSpec(base="T0", offset=et - ctx.scenario.mission.epoch.et),
+    # a burn at a geometric event not yet located (et nan) is timed by its node's root, not by T0
+    offset = et - ctx.scenario.mission.epoch.et if math.isfinite(et) else 0.0
+    event = ScheduledBurn(name=name, time=TimeSpec(base="T0", offset=offset),
                           dv=tuple(float(c) for c in dv), parent=parent.name, **fields)
     node = Node(name, "burn", event, order=0, et=et, after={parent.name})
     ctx.schedule(node)

@@ -116,7 +116,7 @@ def test_workers_are_capped_at_the_cores_unless_forced(tmp_path, monkeypatch, ar
 
     def run_montecarlo(scenario, out, **kw):
         seen.update(kw)
-        return SimpleNamespace(status="ok", events=[], warnings=[])
+        return SimpleNamespace(status="ok", events=[], warnings=[], consistency=None)
 
     monkeypatch.setattr("mis.interpreter.montecarlo.executor.default_workers", lambda: 2)
     monkeypatch.setattr("mis.interpreter.run.execute.run_montecarlo", run_montecarlo)

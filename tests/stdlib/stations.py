@@ -10,14 +10,15 @@ import numpy as np
 from mis.stdlib.frames import earth_fixed_and_rate, geodetic_to_ecef
 
 
-def station_state(lat: float, lon: float, alt: float, et: float, dut1: float = 0.0) -> np.ndarray:
+def station_state(lat: float, lon: float, alt: float, et: float, dut1: float = 0.0,
+                  model: str = "iau2006") -> np.ndarray:
     """ICRF state (6,) of a ground station relative to the Earth's centre, km and km/s.
 
     Geodetic lat, east lon (rad) and alt (km) on WGS-84; r = R^T p, v = (dR/dt)^T p with R the
     Earth-fixed matrix (the station is fixed in the Earth frame; plate motion is ignored).
     """
     p = geodetic_to_ecef(lat, lon, alt)
-    rmat, rdot = earth_fixed_and_rate(et, dut1)
+    rmat, rdot = earth_fixed_and_rate(et, dut1, model)
     return np.concatenate((rmat.T @ p, rdot.T @ p))
 
 

@@ -12,6 +12,8 @@ import pytest
 
 spice = pytest.importorskip("spiceypy")
 
+from stations import station_state  # noqa: E402
+
 from mis.stdlib import earth_orientation, frames  # noqa: E402
 from mis.stdlib.timescales import to_et  # noqa: E402
 
@@ -28,11 +30,15 @@ def spice_station(p: np.ndarray, et: float) -> np.ndarray:
     return np.asarray(spice.sxform("ITRF93", "J2000", et)) @ np.concatenate([p, np.zeros(3)])
 
 
+def earth_fixed(et: float) -> np.ndarray:
+    return frames.earth_fixed_and_rate(et)[0]
+
+
 @pytest.mark.parametrize("epoch", EPOCHS)
 def test_station_states_match_spice_itrf93_within_a_metre(epoch):
     et = to_et(epoch)
     for lat, lon, alt in STATIONS.values():
-        ours = frames.station_state(math.radians(lat), math.radians(lon), alt, et)
+        ours = station_state(math.radians(lat), math.radians(lon), alt, et)
         truth = spice_station(frames.geodetic_to_ecef(math.radians(lat), math.radians(lon), alt), et)
         assert np.linalg.norm(ours[:3] - truth[:3]) < 1e-3  # km
         assert np.linalg.norm(ours[3:] - truth[3:]) < 1e-6  # km/s
@@ -43,8 +49,8 @@ def test_the_steap_era_model_is_tens_of_metres_off_where_the_new_one_is_not():
     lat, lon, alt = (math.radians(STATIONS["goldstone"][0]), math.radians(STATIONS["goldstone"][1]),
                      STATIONS["goldstone"][2])
     truth = spice_station(frames.geodetic_to_ecef(lat, lon, alt), et)
-    old = frames.station_state(lat, lon, alt, et, model="iau1976")
-    new = frames.station_state(lat, lon, alt, et)
+    old = station_state(lat, lon, alt, et, model="iau1976")
+    new = station_state(lat, lon, alt, et)
     assert np.linalg.norm(old[:3] - truth[:3]) > 0.05  # km: UT1 - UTC was 0.22 s that day
     assert np.linalg.norm(new[:3] - truth[:3]) < 1e-3
 
@@ -54,7 +60,7 @@ def test_vallado_example_3_14_gcrf_position():
     # 7901.2952754, 6380.3565958) km; GCRF by IAU 2006/2000A, CIO based: (5102.508959, 6123.011403,
     # 6378.136925) km with the day's EOP (dUT1 -0.4399619 s, xp -0.140682", yp 0.333309").
     et = to_et("2004-04-06T07:51:28.386009")
-    r = frames.earth_fixed(et).T @ np.array([-1033.4793830, 7901.2952754, 6380.3565958])
+    r = earth_fixed(et).T @ np.array([-1033.4793830, 7901.2952754, 6380.3565958])
     assert np.linalg.norm(r - [5102.508959, 6123.011403, 6378.136925]) < 5e-4  # km (0.34 m): the kernels' EOP
     dut1, xp, yp = earth_orientation.parameters(et)
     assert dut1 == pytest.approx(-0.4399619, abs=2e-3)
@@ -75,7 +81,7 @@ def test_past_the_kernels_the_pole_is_the_cip_and_ut1_is_held():
 def test_rate_is_the_central_difference_of_the_matrix():
     et, h = to_et("2026-02-28T16:27:47"), 0.5
     rdot = frames.earth_fixed_and_rate(et)[1]
-    fd = (frames.earth_fixed(et + h) - frames.earth_fixed(et - h)) / (2 * h)
+    fd = (earth_fixed(et + h) - earth_fixed(et - h)) / (2 * h)
     assert rdot == pytest.approx(fd, abs=1e-12)
 
 

@@ -29,12 +29,12 @@ the full symmetric 6x6 (tuple of rows) or None.
 
 from __future__ import annotations
 
-import math
 import re
 from dataclasses import dataclass
 from typing import NamedTuple
 
 from mis.stdlib.bodies import BODIES
+from mis.stdlib.psd import semi_definite
 
 TIME_SYSTEMS = ("GMST", "GPS", "MET", "MRT", "SCLK", "TAI", "TCB", "TDB", "TCG", "TT", "UT1", "UTC")
 VERSIONS = ("1.0", "2.0", "3.0")
@@ -265,38 +265,11 @@ def _covariance(values: dict[str, str | float], where: dict[str, tuple[int, int]
     for i in range(6):
         for j in range(i + 1):
             p[i][j] = p[j][i] = float(values[f"C{_AXES[i]}_{_AXES[j]}"])
-    lam = _eigenvalues(p)
-    if lam[0] < -1e-12 * max(abs(lam[-1]), 1e-300):
-        _issue(issues, line, column,
-               f"the covariance is not positive semi-definite (eigenvalue {lam[0]:.3e})")
+    if not semi_definite(p):
+        _issue(issues, line, column, "the covariance is not positive semi-definite (no state errors have "
+               "these variances and correlations)")
         return None
     return tuple(tuple(row) for row in p)
-
-
-def _eigenvalues(m: list[list[float]], sweeps: int = 60) -> list[float]:
-    """The eigenvalues (ascending) of a symmetric matrix by cyclic Jacobi rotations (as
-    mis.stdlib.reports.jacobi_eigen, in plain lists so that reading an OPM needs no numpy)."""
-    a = [row[:] for row in m]
-    n = len(a)
-    norm = math.sqrt(sum(x * x for row in a for x in row))
-    for _ in range(sweeps):
-        if math.sqrt(sum(a[i][j] ** 2 for i in range(n) for j in range(n) if i != j)) <= 1e-15 * norm:
-            break
-        for p in range(n - 1):
-            for q in range(p + 1, n):
-                if a[p][q] == 0.0:
-                    continue
-                zeta = (a[q][q] - a[p][p]) / (2.0 * a[p][q])
-                t = math.copysign(1.0, zeta) / (abs(zeta) + math.hypot(zeta, 1.0))  # the smaller rotation
-                c = 1.0 / math.hypot(t, 1.0)
-                s = t * c
-                for k in range(n):  # a <- a R (columns p, q)
-                    akp, akq = a[k][p], a[k][q]
-                    a[k][p], a[k][q] = c * akp - s * akq, s * akp + c * akq
-                for k in range(n):  # a <- R^T a (rows p, q)
-                    apk, aqk = a[p][k], a[q][k]
-                    a[p][k], a[q][k] = c * apk - s * aqk, s * apk + c * aqk
-    return sorted(a[i][i] for i in range(n))
 
 
 def kvn_lines(text: str) -> list[str]:

@@ -2,11 +2,11 @@
 
 from __future__ import annotations
 
-import math
 from typing import Annotated, ClassVar, Literal
 
 from pydantic import Field, field_validator, model_validator
 
+from mis.stdlib.psd import semi_definite
 from mis.interpreter.frontend.model.base import Dim, MisModel, Ref
 from mis.stdlib.timescales import EpochError, to_et
 
@@ -167,7 +167,7 @@ class Covariance(MisModel):
             for j in range(6):
                 if abs(c[i][j] - c[j][i]) > 1e-12 or abs(c[i][j]) > 1.0:
                     raise ValueError("the correlation matrix must be symmetric with entries in [-1, 1]")
-        if not _semi_definite(c):
+        if not semi_definite(c):
             raise ValueError("the correlation matrix is not positive semi-definite: no state errors have "
                              "these correlations (check the signs of the off-diagonal entries)")
         return c
@@ -175,22 +175,6 @@ class Covariance(MisModel):
     def matrix(self) -> list[list[float]]:
         corr = self.correlation or tuple(tuple(1.0 if i == j else 0.0 for j in range(6)) for i in range(6))
         return [[self.sigma[i] * corr[i][j] * self.sigma[j] for j in range(6)] for i in range(6)]
-
-
-def _semi_definite(c: tuple[tuple[float, ...], ...], tol: float = 1e-10) -> bool:
-    """Whether the symmetric `c` has no eigenvalue below -tol: the Cholesky factorisation of
-    c + tol I exists (Golub & Van Loan, Matrix Computations, 4th ed., alg. 4.2.1), the test
-    stdlib/estimation.py check_covariance applies at run time, in pure Python for the front end."""
-    n = len(c)
-    low = [[0.0] * n for _ in range(n)]
-    for j in range(n):
-        pivot = c[j][j] + tol - sum(low[j][k] ** 2 for k in range(j))
-        if not pivot > 0.0:
-            return False
-        low[j][j] = math.sqrt(pivot)
-        for i in range(j + 1, n):
-            low[i][j] = (c[i][j] - sum(low[i][k] * low[j][k] for k in range(j))) / low[j][j]
-    return True
 
 
 Partition = Literal["solve_for", "consider", "ignore"]

@@ -25,6 +25,12 @@ the fraction of seconds as written, no `Z`), `time_system` as written (UTC, TAI,
 `frame` the REF_FRAME (ICRF, EME2000, ...), `center` the mis body name where CENTER_NAME is a
 body mis knows (EARTH -> Earth), as written otherwise; `r_km`, `v_km_s` tuples; `covariance`
 the full symmetric 6x6 (tuple of rows) or None.
+
+Why a reader of its own beside ccsds-ndm-py (which the tests use as the independent reader of
+the same messages, tests/output/test_opm.py): a scenario's `state opm` is read when it is
+checked, in the front end, and every problem of a bad message must come back at once as a
+positioned diagnostic that quotes nothing of the file (issue 20's file policy); the library
+stops at its first error. Positive semi-definiteness is the pure-Python stdlib/psd.py test.
 """
 
 from __future__ import annotations

@@ -176,3 +176,22 @@ def test_a_covariance_that_is_not_positive_semidefinite_is_refused():
 def test_structural_mistakes_are_explained(edit, expected):
     messages = " | ".join(m for _, _, m in problems(with_line(GOOD, *edit)))
     assert expected in messages
+
+
+def test_the_state_and_covariance_equal_an_independent_readers():
+    """Truth: ccsds-ndm-py's OPM reader (a maintained CCSDS NDM library) on the same message."""
+    import ccsds_ndm
+
+    ours = read_opm(GOOD)
+    theirs = ccsds_ndm.Opm.from_str(GOOD).segment
+    meta, data = theirs.metadata, theirs.data
+    sv = data.state_vector
+    assert ours.r_km == pytest.approx((sv.x, sv.y, sv.z), rel=1e-15)
+    assert ours.v_km_s == pytest.approx((sv.x_dot, sv.y_dot, sv.z_dot), rel=1e-15)
+    assert ours.epoch.startswith(str(sv.epoch)[:19])
+    assert ours.frame == meta.ref_frame and ours.time_system == meta.time_system
+    cov = data.covariance_matrix
+    names = ("x", "y", "z", "x_dot", "y_dot", "z_dot")
+    for i in range(6):
+        for j in range(i + 1):
+            assert ours.covariance[i][j] == pytest.approx(getattr(cov, f"c{names[i]}_{names[j]}"), rel=1e-15)

@@ -47,7 +47,8 @@ def ranges(tmp_path: Path, model: str | None) -> list[tuple[float, float, float]
     out = []
     for topic, b in messages:
         if topic == "/measurement/goldstone":
-            st = frames.station_state(*GOLDSTONE, b["et"], model=model or "iau2006")
+            rot = frames.earth_fixed_and_rate(b["et"], 0.0, model or "iau2006")[0]
+            st = rot.T @ frames.geodetic_to_ecef(*GOLDSTONE)  # the station, ITRF -> ICRF
             x = states[round(b["et"], 3)]
             out.append((b["et"], b["value"], float(np.linalg.norm(np.array(x["r_km"]) - st[:3]))))
     assert len(out) >= 3

@@ -21,7 +21,7 @@ from typing import Annotated
 import typer
 
 from mis import __version__
-from mis.grammar.diagnostics import Diagnostic, Source, render_all, to_github_lines, to_json_lines
+from mis.grammar.diagnostics import Diagnostic, Source, render, render_all, to_github_lines, to_json_lines
 
 # Plain (click) help: typer's rich panels print every switch with a `<bool>` value it does not take
 # (`--plots <bool>`, even `--help <bool>`); click's formatter prints switches as switches.
@@ -97,9 +97,20 @@ AllowRead = Annotated[list[Path] | None, typer.Option(
     "scenario names (state opm) may be read from; repeatable.")]
 
 
-def _print_diagnostics(diags: list[Diagnostic], source: Source) -> None:
-    if diags:
+SetOption = Annotated[list[str] | None, typer.Option(
+    "--set", metavar="PATH=VALUE", help="Override a scenario field, as if edited in the file: PATH is an event or "
+    "declaration by name then the keys as written (mc1.at, mc1.law, spacecraft.rae_b.mass), VALUE in .mis "
+    "syntax (mc1.at='injection + 10 h'); repeatable (docs/language.md, \"Overrides\").")]
+
+
+def _print_diagnostics(diags: list[Diagnostic], source: Source, checked=None) -> None:
+    """The diagnostics, each rendered against its text: the file, or the `--set` overrides."""
+    if not diags:
+        return
+    if checked is None or checked.overrides is None:
         _err(render_all(diags, source))
+        return
+    _err("\n".join(render(d, where) for d, where in checked.place(diags)))
 
 
 @app.command()
@@ -123,6 +134,7 @@ def run(
     allow_read: AllowRead = None,
     force_workers: Annotated[bool, typer.Option(
         "--force-workers", help="montecarlo: start more workers than this machine has cores.")] = False,
+    set_: SetOption = None,
 ) -> None:
     """Run a scenario; write OUT/run.mcap and OUT/summary.json."""
     from mis.interpreter.frontend.session import check_file
@@ -135,8 +147,8 @@ def run(
             _err(f"error: {INSTALL_HINT}")
             raise typer.Exit(EXIT_USAGE)
     file = _scenario_file(file, example)
-    checked = check_file(file, allow_read or ())
-    _print_diagnostics(checked.diagnostics, checked.source)
+    checked = check_file(file, allow_read or (), set_ or ())
+    _print_diagnostics(checked.diagnostics, checked.source, checked)
     if not checked.ok:
         raise typer.Exit(EXIT_INPUT)
     scenario = checked.loaded.scenario
@@ -146,9 +158,9 @@ def run(
 
     refused = _unsupported(unsupported, scenario, run_mode)
     if refused:
-        _print_diagnostics(refused, checked.source)
+        _print_diagnostics(refused, checked.source, checked)
         raise typer.Exit(EXIT_INPUT)
-    _print_diagnostics(skip_warnings(scenario, run_mode), checked.source)  # up front: what the run passes over
+    _print_diagnostics(skip_warnings(scenario, run_mode), checked.source, checked)  # up front: what the run passes over
     out_dir = out or Path("out") / file.name.removesuffix(".json").removesuffix(".mis")
 
     from mis.interpreter.run.execute import run as execute
@@ -319,6 +331,7 @@ def check(
         "--format", help="human; json for tools; github for GitHub Actions annotations (docs/ci.md)."
     )] = CheckFormat.human,
     allow_read: AllowRead = None,
+    set_: SetOption = None,
 ) -> None:
     """Validate scenarios against the language and the model; exit 1 if any has an error."""
     from mis.interpreter.frontend.session import check_file
@@ -327,10 +340,12 @@ def check(
     results: list[tuple[str, list[Diagnostic]]] = [(m, [Diagnostic(f"no such file or folder: {m}", code="io")])
                                                    for m in missing]
     sources: dict[str, Source] = {}
+    checks = {}
     for path in found:
-        checked = check_file(path, allow_read or ())
+        checked = check_file(path, allow_read or (), set_ or ())
         results.append((str(path), checked.diagnostics))
         sources[str(path)] = checked.source
+        checks[str(path)] = checked
     if not found and not missing:
         _err("error: no .mis files found")
         raise typer.Exit(EXIT_INPUT)
@@ -344,7 +359,9 @@ def check(
         typer.echo(f"checked {len(found)} file(s): {errors} error(s)")
     else:
         for path, diags in results:
-            if diags:
+            if diags and path in checks and checks[path].overrides is not None:
+                typer.echo("\n".join(render(d, where) for d, where in checks[path].place(diags)))
+            elif diags:
                 typer.echo(render_all(diags, sources.get(path, Source("", path))))
         typer.echo(f"checked {len(found)} file(s): {errors} error(s)")
     raise typer.Exit(EXIT_INPUT if errors else EXIT_OK)

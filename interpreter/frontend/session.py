@@ -15,6 +15,7 @@ from mis.interpreter.frontend.graph import EventGraph, build
 from mis.interpreter.frontend.load import Loaded, load_json, load_text
 from mis.interpreter.frontend.opm_state import resolve
 from mis.interpreter.frontend import physical
+from mis.interpreter.frontend.overrides import Applied, apply
 
 
 @dataclass
@@ -25,6 +26,22 @@ class Checked:
     loaded: Loaded
     graph: EventGraph | None = None
     diagnostics: list[Diagnostic] = field(default_factory=list)
+    overrides: Applied | None = None  # the `--set` overrides applied to the text (overrides.py)
+    in_overrides: list[Diagnostic] = field(default_factory=list)  # those of `diagnostics` positioned in them
+
+    def place(self, diags: Sequence[Diagnostic]) -> list[tuple[Diagnostic, Source]]:
+        """Each diagnostic with the text it is positioned in: the file, or the overrides (a
+        diagnostic of a later stage, made on the edited text, is mapped back first)."""
+        out = []
+        for d in diags:
+            if any(d is o for o in self.in_overrides):
+                out.append((d, self.overrides.overrides))
+            elif self.overrides is not None and not any(d is o for o in self.diagnostics):
+                moved, in_set = self.overrides.origin(d)
+                out.append((moved, self.overrides.overrides if in_set else self.source))
+            else:
+                out.append((d, self.source))
+        return out
 
     @property
     def ok(self) -> bool:
@@ -82,9 +99,33 @@ def finish(source: Source, loaded: Loaded, policy: FilePolicy | None = None) -> 
     return Checked(source, loaded, graph, diags)
 
 
-def check_file(path: Path, allow: Sequence[str | Path] = ()) -> Checked:
-    """`check_text` of a file; the files it names are read from its folder tree and `allow`."""
+def check_file(path: Path, allow: Sequence[str | Path] = (), overrides: Sequence[str] = ()) -> Checked:
+    """`check_text` of a file; the files it names are read from its folder tree and `allow`;
+    `overrides` (`PATH=VALUE`, `mis run --set`) are applied to its text first (`with_overrides`)."""
     source, diags = read_source(path)
     if source is None:
         return Checked(Source("", str(path)), Loaded(None, diags), None, diags)
+    if overrides:
+        return with_overrides(source, list(overrides), path.suffix == ".json", allow)
     return check_text(source.text, str(path), json_form=path.suffix == ".json", allow=allow)
+
+
+def with_overrides(source: Source, specs: list[str], json_form: bool = False,
+                   allow: Sequence[str | Path] = ()) -> Checked:
+    """The check of `source` with the overrides `specs` applied to its text (overrides.py): the
+    diagnostics of the edited text, each positioned in the file or in the override it comes from."""
+    applied = apply(source, specs)
+    if json_form:
+        bad = Diagnostic("--set applies to .mis files; edit the JSON form, or run its .mis file",
+                         code="bad-override")
+        return Checked(source, Loaded(None, [bad]), None, [bad], applied)
+    if applied.diagnostics:
+        return Checked(source, Loaded(None, applied.diagnostics), None, list(applied.diagnostics), applied,
+                       list(applied.diagnostics))
+    checked = check_text(applied.text, source.path, allow=allow)
+    placed = [applied.origin(d) for d in checked.diagnostics]
+    checked.source = source
+    checked.overrides = applied
+    checked.diagnostics = [d for d, _ in placed]
+    checked.in_overrides = [d for d, in_set in placed if in_set]
+    return checked

@@ -230,7 +230,11 @@ def _item(doc: Document, segments: list[str]) -> tuple[Item, list[str]] | str:
             if len(by_name) == 1:
                 return by_name[0], segments[2:]
         if len(kind) == 1:
-            return kind[0], segments[1:]
+            only = kind[0]
+            keys = {s.key for s in (only.block.statements if only.block else ())}
+            if len(segments) > 2 and only.name and segments[1] not in keys and did_you_mean(segments[1], [only.name]):
+                return f"no {head} '{segments[1]}' in the file\0did you mean '{head}.{only.name}'?"
+            return only, segments[1:]
         names = [i.name for i in kind if i.name]
         guess = did_you_mean(segments[1], names) if len(segments) > 1 else None
         hint = f"did you mean '{head}.{guess}'?" if guess else f"the file's {head}s: {', '.join(names)}"

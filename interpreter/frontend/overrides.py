@@ -147,6 +147,8 @@ def _apply_one(out: Applied, index: int, line: str) -> Diagnostic | None:
         return _whole(out, index, found[0:found.index("\0")] if "\0" in found else found,
                       tuple(found.split("\0")[1:]), upto=len(line.split("=", 1)[0]))
     item, rest = found
+    if not value:
+        return _whole(out, index, f"the override of '{path}' has no value", ("write PATH=VALUE, VALUE in .mis syntax",))
     if not rest:
         return _whole(out, index, f"'{path}' names the item, not one of its fields",
                       (f"name a field: {path}.KEY",), upto=len(line.split("=", 1)[0]))
@@ -167,7 +169,6 @@ def _statement(out: Applied, index: int, item: Item, rest: list[str], value: str
                path: str) -> Diagnostic | None:
     block: Block | None = item.block
     holder_end = item.span.end
-    walked: list[str] = []
     while True:
         key = rest[0]
         statements = [s for s in (block.statements if block else ()) if s.key == key]
@@ -175,8 +176,8 @@ def _statement(out: Applied, index: int, item: Item, rest: list[str], value: str
             chosen = [s for s in statements if _first_name(s) == rest[1]]
             if not chosen:
                 names = [n for n in (_first_name(s) for s in statements) if n]
-                return _whole(out, index, f"several '{key}' in '{'.'.join(walked) or item.name}': pick one by name",
-                              tuple(f"{path.rsplit('.'.join(rest), 1)[0]}{key}.{n}.{'.'.join(rest[2:]) or 'KEY'}"
+                return _whole(out, index, f"several '{key}' in '{_prefix(path, rest)}': pick one by name",
+                              tuple(f"{path.rsplit('.'.join(rest), 1)[0]}{key}.{n}.{'.'.join(rest[1:]) or 'KEY'}"
                                     for n in names), upto=len(path))
             statements, rest = chosen, [rest[0], *rest[2:]]
         if len(rest) == 1:
@@ -184,12 +185,11 @@ def _statement(out: Applied, index: int, item: Item, rest: list[str], value: str
         if not statements:
             keys = sorted({s.key for s in (block.statements if block else ())})
             guess = did_you_mean(key, keys)
-            where = ".".join([item.name or item.keyword, *walked])
+            where = _prefix(path, rest)
             hints = (f"did you mean '{guess}'?",) if guess else ((f"'{where}' has: {', '.join(keys)}",) if keys else ())
             return _whole(out, index, f"'{where}' has no '{key}' block", hints, upto=len(path))
         if len(statements) > 1:
-            return _whole(out, index, f"several '{key}' in '{'.'.join(walked) or item.name}'", (), upto=len(path))
-        walked.append(key)
+            return _whole(out, index, f"several '{key}' in '{_prefix(path, rest)}'", (), upto=len(path))
         holder_end, block, rest = statements[0].span.end, statements[0].block, rest[1:]
     key = rest[0]
     new = f"{key} {value}"
@@ -202,6 +202,12 @@ def _statement(out: Applied, index: int, item: Item, rest: list[str], value: str
     else:
         _splice(out, index, holder_end, holder_end, f" {{\n{new}\n}}", holder_end + 3 + len(key) + 1, value_col)
     return None
+
+
+def _prefix(path: str, rest: list[str]) -> str:
+    """The part of `path` before the keys `rest` still to walk."""
+    segments = path.split(".")
+    return ".".join(segments[:len(segments) - len(rest)])
 
 
 def _first_name(s: Statement) -> str | None:

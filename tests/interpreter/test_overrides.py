@@ -112,3 +112,18 @@ def test_diagnostics_elsewhere_stay_on_the_file_lines():
 def test_the_edit_is_in_the_text():
     applied = apply(Source(RAEB, "raeb.mis"), ["mc1.at=injection + 10 h"])
     assert "midcourse mc1 at injection + 10 h {" in applied.text and not applied.diagnostics
+
+
+def test_several_statements_of_a_key_are_picked_by_name():
+    text = "spacecraft a { mass 1 kg; engine x { isp 1 s }; engine y { isp 2 s } }\n"
+    applied = apply(Source(text, "a.mis"), ["a.engine.y.isp=3 s"])
+    assert applied.text == text.replace("isp 2 s", "isp 3 s") and not applied.diagnostics
+    applied = apply(Source(text, "a.mis"), ["a.engine.isp=3 s"])
+    [d] = applied.diagnostics
+    assert "several 'engine'" in d.message and d.hints == ("a.engine.x.isp", "a.engine.y.isp")
+    assert (d.span.line, d.span.column) == (1, 1)
+
+
+def test_an_override_without_a_value_is_refused():
+    [d] = apply(Source(RAEB, "raeb.mis"), ["mc1.law=minimum_fuel", "mc1.at= "]).diagnostics
+    assert "has no value" in d.message and d.span.line == 2

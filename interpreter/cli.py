@@ -350,10 +350,11 @@ def check(
         _err("error: no .mis files found")
         raise typer.Exit(EXIT_INPUT)
     errors = sum(1 for _, ds in results for d in ds if d.severity == "error")
+    machine = _split_overrides(results, checks)
     if format is CheckFormat.json:
-        typer.echo(to_json_lines(results))
+        typer.echo(to_json_lines(machine))
     elif format is CheckFormat.github:
-        annotations = to_github_lines(results)
+        annotations = to_github_lines(machine)
         if annotations:
             typer.echo(annotations)
         typer.echo(f"checked {len(found)} file(s): {errors} error(s)")
@@ -365,6 +366,20 @@ def check(
                 typer.echo(render_all(diags, sources.get(path, Source("", path))))
         typer.echo(f"checked {len(found)} file(s): {errors} error(s)")
     raise typer.Exit(EXIT_INPUT if errors else EXIT_OK)
+
+
+def _split_overrides(results: list[tuple[str, list[Diagnostic]]], checks: dict) -> list[tuple[str, list[Diagnostic]]]:
+    """For --format json/github: the diagnostics positioned in the `--set` overrides under the
+    file name `--set` (their line is the override's number), the others under their file."""
+    out: list[tuple[str, list[Diagnostic]]] = []
+    for path, diags in results:
+        checked = checks.get(path)
+        if checked is None or not checked.in_overrides:
+            out.append((path, diags))
+            continue
+        out.append((path, [d for d in diags if not any(d is o for o in checked.in_overrides)]))
+        out.append(("--set", list(checked.in_overrides)))
+    return out
 
 
 @app.command()

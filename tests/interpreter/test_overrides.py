@@ -127,3 +127,12 @@ def test_several_statements_of_a_key_are_picked_by_name():
 def test_an_override_without_a_value_is_refused():
     [d] = apply(Source(RAEB, "raeb.mis"), ["mc1.law=minimum_fuel", "mc1.at= "]).diagnostics
     assert "has no value" in d.message and d.span.line == 2
+
+
+def test_check_json_names_the_override():
+    r = mis("check", str(SCENARIOS / "raeb" / "raeb.mis"), "--set", "rae_b.mass=3 s", "--format", "json")
+    assert r.returncode == 1
+    files = {f["file"]: f["diagnostics"] for f in json.loads(r.stdout)["files"]}
+    [d] = files["--set"]
+    assert (d["line"], d["column"], d["end_column"]) == (1, 14, 15) and "expected a mass" in d["message"]
+    assert files[str(SCENARIOS / "raeb" / "raeb.mis")] == []

@@ -398,6 +398,7 @@ def export(
                                                          "trajectory as a CCSDS OEM).")] = "json",
     time_system: Annotated[str, typer.Option("--time-system", help="oem: UTC or TDB.")] = "UTC",
     allow_read: AllowRead = None,
+    set_: SetOption = None,
 ) -> None:
     """Write a scenario's model as JSON (valid against `mis schema`), or a run's trajectory as an OEM."""
     from mis.interpreter.frontend.session import check_file
@@ -408,8 +409,8 @@ def export(
     if format != "json":
         _err(f"error: unknown format '{format}'; use json or oem")
         raise typer.Exit(EXIT_USAGE)
-    checked = check_file(file, allow_read or ())
-    _print_diagnostics(checked.diagnostics, checked.source)
+    checked = check_file(file, allow_read or (), set_ or ())
+    _print_diagnostics(checked.diagnostics, checked.source, checked)
     if not checked.ok:
         raise typer.Exit(EXIT_INPUT)
     typer.echo(checked.loaded.scenario.model_dump_json(indent=2, by_alias=True))

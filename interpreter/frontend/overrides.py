@@ -180,6 +180,10 @@ def _statement(out: Applied, index: int, item: Item, rest: list[str], value: str
                               tuple(f"{path.rsplit('.'.join(rest), 1)[0]}{key}.{n}.{'.'.join(rest[1:]) or 'KEY'}"
                                     for n in names), upto=len(path))
             statements, rest = chosen, [rest[0], *rest[2:]]
+        if len(rest) == 1 and len(statements) > 1:
+            names = [n for n in (_first_name(s) for s in statements) if n]
+            return _whole(out, index, f"several '{key}' in '{_prefix(path, rest)}': pick one by name",
+                          tuple(f"{path}.{n}" for n in names), upto=len(path))
         if len(rest) == 1:
             break
         if not statements:

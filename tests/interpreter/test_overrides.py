@@ -136,3 +136,18 @@ def test_check_json_names_the_override():
     [d] = files["--set"]
     assert (d["line"], d["column"], d["end_column"]) == (1, 14, 15) and "expected a mass" in d["message"]
     assert files[str(SCENARIOS / "raeb" / "raeb.mis")] == []
+
+
+def test_a_repeated_key_at_the_end_of_the_path_must_be_picked():
+    text = "spacecraft a { mass 1 kg; engine x { isp 1 s }; engine y { isp 2 s } }\n"
+    [d] = apply(Source(text, "a.mis"), ["a.engine=z { isp 3 s }"]).diagnostics
+    assert "several 'engine'" in d.message and d.hints == ("a.engine.x", "a.engine.y")
+    applied = apply(Source(text, "a.mis"), ["a.engine.y=z { isp 3 s }"])
+    assert applied.text == text.replace("engine y { isp 2 s }", "engine z { isp 3 s }")
+
+
+def test_export_takes_the_overrides(tmp_path):
+    r = mis("export", str(SCENARIOS / "two_body.mis"), "--set", "sat.mass=1000 kg")
+    assert r.returncode == 0, r.stderr
+    [sat] = json.loads(r.stdout)["spacecraft"]
+    assert sat["name"] == "sat" and sat["mass"] == 1000.0

@@ -115,9 +115,8 @@ def apply(source: Source, specs: list[str]) -> Applied:
     """The text of `source` with the overrides `specs` (each `PATH=VALUE`) applied in order."""
     overrides = Source("\n".join(s.replace("\n", " ") for s in specs), "--set")
     out = Applied(source.text, source, overrides)
-    for index, spec in enumerate(specs):
-        line = overrides.line_text(index + 1)
-        problem = _apply_one(out, index, line)
+    for index in range(len(specs)):
+        problem = _apply_one(out, index, overrides.line_text(index + 1))
         if problem is not None:
             out.diagnostics.append(problem)
     return out
@@ -142,11 +141,10 @@ def _apply_one(out: Applied, index: int, line: str) -> Diagnostic | None:
         return _whole(out, index, f"bad override path '{path}'", ("a path is NAME.key[.key...], e.g. mc1.law",),
                       upto=len(line.split("=", 1)[0]))
     doc = parse(out.text)
-    found = _item(doc, segments)
-    if isinstance(found, str):
-        return _whole(out, index, found[0:found.index("\0")] if "\0" in found else found,
-                      tuple(found.split("\0")[1:]), upto=len(line.split("=", 1)[0]))
-    item, rest = found
+    item, rest = _item(doc, segments)
+    if item is None:
+        message, hint = rest
+        return _whole(out, index, message, (hint,), upto=len(line.split("=", 1)[0]))
     if not value:
         return _whole(out, index, f"the override of '{path}' has no value", ("write PATH=VALUE, VALUE in .mis syntax",))
     if not rest:
@@ -177,7 +175,7 @@ def _statement(out: Applied, index: int, item: Item, rest: list[str], value: str
             if not chosen:
                 names = [n for n in (_first_name(s) for s in statements) if n]
                 return _whole(out, index, f"several '{key}' in '{_prefix(path, rest)}': pick one by name",
-                              tuple(f"{path.rsplit('.'.join(rest), 1)[0]}{key}.{n}.{'.'.join(rest[1:]) or 'KEY'}"
+                              tuple(f"{_prefix(path, rest)}.{key}.{n}.{'.'.join(rest[1:])}"
                                     for n in names), upto=len(path))
             statements, rest = chosen, [rest[0], *rest[2:]]
         if len(rest) == 1 and len(statements) > 1:
@@ -227,8 +225,8 @@ def _splice(out: Applied, index: int, start: int, end: int, new: str, value_at: 
     out.edits.append(_Edit(start, end, len(new), index, value_at, value_col, key_col))
 
 
-def _item(doc: Document, segments: list[str]) -> tuple[Item, list[str]] | str:
-    """The item the path starts with and the rest of the path, or a message (hints after NULs)."""
+def _item(doc: Document, segments: list[str]) -> tuple[Item, list[str]] | tuple[None, tuple[str, str]]:
+    """The item the path starts with and the rest of the path, or None and (message, hint)."""
     head = segments[0]
     named = [i for i in doc.items if i.name == head and i.category != "declaration"]
     if len(named) == 1:
@@ -243,12 +241,12 @@ def _item(doc: Document, segments: list[str]) -> tuple[Item, list[str]] | str:
             only = kind[0]
             keys = {s.key for s in (only.block.statements if only.block else ())}
             if len(segments) > 2 and only.name and segments[1] not in keys and did_you_mean(segments[1], [only.name]):
-                return f"no {head} '{segments[1]}' in the file\0did you mean '{head}.{only.name}'?"
+                return None, (f"no {head} '{segments[1]}' in the file", f"did you mean '{head}.{only.name}'?")
             return only, segments[1:]
         names = [i.name for i in kind if i.name]
         guess = did_you_mean(segments[1], names) if len(segments) > 1 else None
         hint = f"did you mean '{head}.{guess}'?" if guess else f"the file's {head}s: {', '.join(names)}"
-        return f"no {head} '{segments[1] if len(segments) > 1 else ''}' in the file\0{hint}"
+        return None, (f"no {head} '{segments[1] if len(segments) > 1 else ''}' in the file", hint)
     decls = [i for i in doc.items if i.name == head]
     if len(decls) == 1:
         return decls[0], segments[1:]
@@ -259,4 +257,4 @@ def _item(doc: Document, segments: list[str]) -> tuple[Item, list[str]] | str:
     if guess and guess not in names:
         guess = next(n for n in names if n.split(".")[-1] == guess)
     hint = f"did you mean '{guess}'?" if guess else f"the file has: {', '.join(names)}"
-    return f"no event or declaration '{head}' in the file\0{hint}"
+    return None, (f"no event or declaration '{head}' in the file", hint)

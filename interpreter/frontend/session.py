@@ -7,14 +7,13 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from mis.interpreter.frontend import guards
 from mis.grammar.diagnostics import Diagnostic, Source, has_errors
-from mis.interpreter.frontend.files import FilePolicy, FileRefused, read_regular
 from mis.grammar.syntax import Document
+from mis.interpreter.frontend import guards, physical
+from mis.interpreter.frontend.files import FilePolicy, FileRefused, read_regular
 from mis.interpreter.frontend.graph import EventGraph, build
 from mis.interpreter.frontend.load import Loaded, load_json, load_text
 from mis.interpreter.frontend.opm_state import resolve
-from mis.interpreter.frontend import physical
 from mis.interpreter.frontend.overrides import Applied, apply
 
 

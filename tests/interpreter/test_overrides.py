@@ -42,6 +42,7 @@ def test_a_run_with_set_is_the_run_of_the_edited_file(tmp_path):
     got = json.loads((tmp_path / "set" / "summary.json").read_text())
     assert got == hand
     plain = mis("run", str(SCENARIOS / "two_body.mis"), "--out", str(tmp_path / "plain"))
+    assert plain.returncode == 0, plain.stderr
     assert json.loads((tmp_path / "plain" / "summary.json").read_text()) != got  # the overrides did something
 
 
@@ -66,7 +67,8 @@ def test_paths_name_events_declarations_and_nested_keys():
 
 
 def test_a_key_the_block_lacks_is_added():
-    _same_as_file(["mission.mode=covariance"], RAEB.replace("  ephemeris de421\n", "  ephemeris de421\n  mode covariance\n"))
+    _same_as_file(["mission.mode=covariance"],
+                  RAEB.replace("  ephemeris de421\n", "  ephemeris de421\n  mode covariance\n"))
 
 
 def test_an_unknown_path_says_did_you_mean(tmp_path):

@@ -15,7 +15,7 @@ from pydantic import TypeAdapter, ValidationError
 
 from mis.grammar.diagnostics import Diagnostic, Span, has_errors, unknown_name
 from mis.interpreter.frontend.lower import Lowering
-from mis.interpreter.frontend.model.base import MisModel, Ref, attach_spans, ref_kind
+from mis.interpreter.frontend.model.base import MisModel, Ref, attach_spans, body_radii, ref_kind
 from mis.interpreter.frontend.model.scenario import Scenario
 from mis.grammar.syntax import MAX_NESTING, Document, parse
 from mis.interpreter.frontend.units import parse_unit
@@ -128,6 +128,7 @@ def _validate(data: dict, where: _Where, diags: list[Diagnostic]) -> Scenario | 
     dropped: dict[str, set[str]] = {}  # names of the items left out, so references to them stay quiet
     spans: dict[tuple, Span] = {}
     by_item: dict[tuple, list[tuple[tuple, Span]]] = {}  # (collection, index) -> the item's spans
+    context = {"radii": body_radii(data.get("bodies"))}  # a radius given as an altitude (model/base.py)
     for path, span in where.spans.items():
         if _is_item_path(path, data):
             by_item.setdefault(path[:2], []).append((path, span))
@@ -142,7 +143,7 @@ def _validate(data: dict, where: _Where, diags: list[Diagnostic]) -> Scenario | 
         good: list[Any] = []
         for i, item in enumerate(value):
             try:
-                adapter.validate_python(item)
+                adapter.validate_python(item, context=context)
             except ValidationError as e:
                 _report(e, (name, i), item, where, diags)
                 _note_names(name, item, dropped)
@@ -152,13 +153,13 @@ def _validate(data: dict, where: _Where, diags: list[Diagnostic]) -> Scenario | 
             good.append(item)
         kept[name] = good
     try:
-        scenario = Scenario.model_validate(kept)
+        scenario = Scenario.model_validate(kept, context=context)
     except ValidationError as e:
         _report(e, (), kept, where, diags)
         # check the rest of the file against a stand-in header; the result is never `ok`
         kept["mission"] = {"title": "(invalid mission)", "epoch": {"iso": "2000-01-01T12:00:00", "scale": "TDB"}}
         try:
-            scenario = Scenario.model_validate(kept)
+            scenario = Scenario.model_validate(kept, context=context)
         except ValidationError:
             return None
         spans = {k: v for k, v in spans.items() if k[:1] != ("mission",)}

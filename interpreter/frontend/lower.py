@@ -307,6 +307,14 @@ def _condition(v: st.Value) -> dict[str, Any]:
     return {"quantity": v.left.name, "op": v.op, "value": _quantity(v.right, dims[v.left.name])}
 
 
+def _is_altitude(args: Sequence[st.Arg]) -> bool:
+    """`altitude 100 km` as a radius's arguments (`altitude -100 km` reads as a subtraction)."""
+    first = args[0] if args else None
+    if isinstance(first, st.BinOp) and first.op == "-":
+        first = first.left
+    return isinstance(first, st.Name) and first.name == "altitude"
+
+
 # ---- the lowering --------------------------------------------------------------------------------
 
 
@@ -452,6 +460,12 @@ class Lowering:
                 hints = d.hints + tuple(f"this version of mis has no {kind} plugins yet" for kind in empty)
                 self.error(_Bad(d.message, d.span, hints, d.fixes))
             return
+        alt = cls.altitudes.get(name)
+        if alt is not None and _is_altitude(stmts[0].args):
+            for extra in stmts[1:]:
+                self.error(_Bad(f"'{key}' is given twice", extra.key_span, (f"the first is on line {stmts[0].span.line}",)))
+            self._altitude(out, key, name, alt.field, stmts[0], path)
+            return
         t = _field_type(cls, name)
         item = t.sequence_item()
         if item is not None and _Type.of(item).models():
@@ -467,8 +481,32 @@ class Lowering:
             self.error(_Bad(f"'{key}' is given twice", extra.key_span,
                             (f"the first is on line {stmts[0].span.line}",)))
         value = self._statement_value(stmts[0], t, path + (name,))
-        if value is not None:
+        if name in out:  # `r_ca altitude 100 km` filled it already, or a positional argument did
+            self.error(_Bad(f"'{key}' is given twice", stmts[0].key_span), path + (name,))
+        elif value is not None:
             out[name] = value
+
+    def _altitude(self, out: dict, key: str, radius: str, field: str, s: st.Statement, path: tuple) -> None:
+        """`r_ca altitude 100 km`: the altitude is kept as written, in `field`; the model fills
+        the radius from it (model/base.py, `MisModel.altitudes`)."""
+        p = path + (field,)
+        self.spans[p] = self.spans[path + (radius,)] = s.span
+        first = s.args[0]
+        values = list(s.args[1:]) if isinstance(first, st.Name) else [st.Neg(first.right, _span(first.right)), *s.args[1:]]
+        try:
+            if s.block is not None or len(values) != 1 or isinstance(values[0], st.KeywordArg):
+                extra = s.block if not values else values[1] if len(values) > 1 else values[0]
+                raise _Bad(f"'{key} altitude' takes one length, e.g. {key} altitude 100 km",
+                           _span(extra) or s.key_span)
+            self._note_unit(p, values[0])
+            h = _quantity(values[0], "length")
+        except _Bad as bad:
+            self.error(bad, p)
+            return
+        if field in out:
+            self.error(_Bad(f"the altitude is given twice ('{field}' and '{key} altitude')", s.key_span), p)
+        else:
+            out[field] = h
 
     def _where(self, cls: type[MisModel]) -> str:
         kind = cls.model_fields.get("kind")

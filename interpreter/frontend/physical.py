@@ -4,6 +4,7 @@ bounds cannot say because it takes two fields, or a body constant, to say it.
 - a radius inside its body: a target's `r_ca` (an altitude written as a radius: `r_ca 100 km`
   at the Moon), an insertion or trim orbit's radius or periapsis, a lunar zero iterate's
   parking orbit (an initial position inside its body is a run's reported failure, with its place);
+- a radius given beside its altitude (`r_ca`, `altitude`) that is not the body's radius plus it;
 - a second `terminate` event (a run has one end).
 
 The radii are the bodies' equatorial radii (stdlib/bodies.py, a `body` declaration's `radius`
@@ -49,21 +50,23 @@ def check(s: Scenario) -> list[Diagnostic]:
         orbit = getattr(e, "orbit", None)
         if orbit is not None and orbit.center in radii:
             out.extend(_orbit(e.kind, orbit, radii[orbit.center]))
+        for node in (target, orbit, state):
+            if isinstance(node, MisModel):
+                out.extend(_altitudes(node, radii))
     out.extend(_terminates(s))
     return out
 
 
 def _inside(node: MisModel, field: str, radius: float, body: str, surface: float, what: str) -> Diagnostic:
-    """`field` (a radius) is at or below the body's surface; the fix reads it as an altitude."""
+    """`field` (a radius) is at or below the body's surface; the fixes read it as an altitude:
+    written so (`r_ca altitude 100 km`; an orbit's own `altitude 100 km`), or as the radius."""
     span = node.span_of(field)
     meant = surface + radius
+    written = f"altitude {radius:.6g} km" if field == "radius" else f"{field} altitude {radius:.6g} km"
     fixes = (
         (
-            Fix(
-                f"write {field} {meant:.6g} km ({radius:.6g} km above the surface)",
-                span,
-                f"{field} {meant:.6g} km",
-            ),
+            Fix(f"write {written} (a radius of {meant:.6g} km)", span, written),
+            Fix(f"write {field} {meant:.6g} km ({radius:.6g} km above the surface)", span, f"{field} {meant:.6g} km"),
         )
         if _is_statement(span, node, field)
         else ()
@@ -73,9 +76,29 @@ def _inside(node: MisModel, field: str, radius: float, body: str, surface: float
         f"the surface is at {surface:.6g} km",
         span,
         code="inside-body",
-        hints=(f"for {radius:.6g} km above the surface, write {field} {meant:.6g} km",),
+        hints=(f"for {radius:.6g} km above the surface, write {written} (or {field} {meant:.6g} km)",),
         fixes=fixes,
     )
+
+
+def _altitudes(node: MisModel, radii: dict[str, float]) -> list[Diagnostic]:
+    """A radius given beside its altitude (the JSON form, or `r_ca 1900 km; altitude 100 km`)
+    that is not the body's radius plus the altitude."""
+    out = []
+    for field, alt in type(node).altitudes.items():
+        radius, h = getattr(node, field), getattr(node, alt.field)
+        body = getattr(node, alt.body_field) if alt.body_field else alt.body
+        if radius is None or h is None or body not in radii:
+            continue
+        if abs(radii[body] + h - radius) > 1e-9 * max(1.0, abs(radius)):
+            out.append(Diagnostic(
+                f"{field} {radius:.10g} km and {alt.field} {h:.10g} km disagree: {body}'s radius is "
+                f"{radii[body]:.10g} km, so the altitude is a radius of {radii[body] + h:.10g} km",
+                node.span_of(field),
+                code="altitude-radius",
+                hints=(f"give one of {field} and {alt.field}",),
+            ))
+    return out
 
 
 def _is_statement(span: Span | None, node: MisModel, field: str) -> bool:

@@ -248,8 +248,9 @@ def test_each_bad_input_has_its_diagnostic_where_the_text_is(case):
 def test_a_radius_below_the_surface_offers_the_altitude_reading_as_a_fix():
     case = next(c for c in CASES if c.name == "r_ca_below_the_surface")
     (d,) = [d for d in check_text(case.text()).diagnostics if d.code == "inside-body"]
-    assert [f.replacement for f in d.fixes] == ["r_ca 1837.4 km"]  # 1737.4 km (Moon, bodies.py) + 100 km
-    assert d.hints == ("for 100 km above the surface, write r_ca 1837.4 km",)
+    # the number read as an altitude, written as one or as the radius 1737.4 km (Moon, bodies.py) + 100 km
+    assert [f.replacement for f in d.fixes] == ["r_ca altitude 100 km", "r_ca 1837.4 km"]
+    assert d.hints == ("for 100 km above the surface, write r_ca altitude 100 km (or r_ca 1837.4 km)",)
 
 
 @pytest.mark.parametrize("kind", ["blocks", "lists", "signs", "calls", "sums"])

@@ -13,7 +13,7 @@ from pydantic import Field, ValidationInfo, field_validator, model_validator
 
 from mis.interpreter.frontend import plugins
 from mis.stdlib import catalog
-from mis.interpreter.frontend.model.base import Dim, Flag, MisModel, Ref
+from mis.interpreter.frontend.model.base import Altitude, Dim, Flag, MisModel, Ref
 from mis.interpreter.frontend.model.kinds import event_kind, written
 from mis.interpreter.frontend.model.types import (
     C3,
@@ -406,8 +406,12 @@ class Target(MisModel):
     """Target conditions at a body (STEAP TAROPT codes, MAESTRO constraints)."""
 
     positional: ClassVar = ("body",)
+    altitudes: ClassVar = {"r_ca": Altitude("altitude", body_field="body")}
     body: BodyName
-    r_ca: Length | None = Field(None, gt=0, description="Radius of closest approach.")
+    r_ca: Length | None = Field(None, gt=0, description="Radius of closest approach, from the body's centre; "
+                                "`r_ca altitude 100 km` gives it as an altitude above the body's radius.")
+    altitude: Length | None = Field(None, gt=0, description="The closest approach's altitude above the body's "
+                                    "radius, as written (`r_ca altitude 100 km`); r_ca is the body's radius plus it.")
     inclination: Angle | None = Field(None, ge=0, le=math.pi, description="Inclination to the body's "
                                       "equator at arrival (0 to 180 deg).")
     b_dot_t: Length | None = Field(None, description="B·T.")
@@ -470,12 +474,15 @@ class LunarZeroIterateState(MisModel):
     The injection epoch is part of the solution: the initial event happens then, not at its `at`."""
 
     positional: ClassVar = ("representation",)
+    altitudes: ClassVar = {"parking_radius": Altitude("parking_altitude", body="Earth")}
     representation: Literal["lunar_zero_iterate"]
     site_lat: Angle = Field(ge=-math.pi / 2, le=math.pi / 2, description="Launch-site geocentric latitude.")
     site_lon: Angle = Field(description="Launch-site east longitude.")
     azimuth: Angle = Field(description="Launch azimuth from north toward east.")
     parking_radius: Length = Field(gt=0, description="Radius of the circular parking orbit (the perigee of the "
-                                   "transfer).")
+                                   "transfer); `parking_radius altitude 185 km` gives it above the Earth's radius.")
+    parking_altitude: Length | None = Field(None, gt=0, description="The parking orbit's altitude above the "
+                                            "Earth's radius, as written; parking_radius is that radius plus it.")
     target: Target = Field(description="The lunar targets: `t_ca`, `r_ca`, `inclination` (to the lunar "
                            "equator) and `c3` (Moon-relative).")
     short_coast: Annotated[bool, Flag()] = Field(True, description="STEAP's short-coast branch (LUNCON).")
@@ -601,9 +608,13 @@ class OrbitTarget(MisModel):
     """A desired orbit about a body."""
 
     positional: ClassVar = ("shape",)
+    altitudes: ClassVar = {"radius": Altitude("altitude", body_field="center")}
     shape: Literal["circular", "elliptic"] = "elliptic"
     center: BodyName = "Moon"
-    radius: Length | None = Field(None, gt=0)
+    radius: Length | None = Field(None, gt=0, description="Radius of the circular orbit, from the centre of "
+                                  "`center`; `altitude 100 km` gives it above the body's radius.")
+    altitude: Length | None = Field(None, gt=0, description="The circular orbit's altitude above the radius of "
+                                    "`center`, as written (`altitude 100 km`); radius is that radius plus it.")
     a: Length | None = Field(None, gt=0)
     e: float | None = Field(None, ge=0, lt=1, description="Eccentricity (an orbit: below 1).")
     inclination: Angle | None = Field(None, ge=0, le=math.pi, description="Inclination (0 to 180 deg).")

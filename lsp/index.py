@@ -277,6 +277,14 @@ class _Walker:
         if models_exp is not None and models_exp.models:
             self._model_statement(s, ki, models_exp)
             return
+        first = s.args[0] if s.args else None
+        alt = ki.cls.altitudes.get(ki.field or "")
+        if alt is not None and isinstance(first, st.Name) and first.name == "altitude":
+            # `r_ca altitude 100 km`: the word is the altitude's field (model/base.py Altitude)
+            self.fact(first.span, "key", s, cls=ki.cls, key=KeyInfo(first.name, ki.cls, alt.field))
+            for a in s.args[1:]:
+                self.value(a, expected(ki.cls, alt.field))
+            return
         value = exp
         for a in s.args:
             if isinstance(a, st.KeywordArg):

@@ -9,7 +9,7 @@ from lsp_support import NON_ASCII, SCENARIOS
 
 from mis.interpreter.frontend import plugins
 from mis.interpreter.frontend.lower import _keys
-from mis.interpreter.frontend.model.scenario import Engine, InitialEvent, MidcourseEvent, Station
+from mis.interpreter.frontend.model.scenario import Engine, InitialEvent, MidcourseEvent, Station, Target
 from mis.grammar.syntax import keywords
 from mis.interpreter.frontend.units import units_for
 from mis.lsp.actions import code_actions
@@ -128,6 +128,12 @@ def test_hover_shows_field_descriptions_and_plugin_docs():
         text, "center"
     )
     assert "The end of the run." in hover_at(TWO_BODY, "terminate at")
+
+
+def test_hover_on_the_altitude_of_a_radius_shows_the_altitude_field():
+    text = HEADER + "targeting aim at T0 + 1 h { target Moon { r_ca altitude 100 km } }\n"
+    assert Target.model_fields["altitude"].description in hover_at(text, "altitude")
+    assert "**100 km** = 100 km" in hover_at(text, "100 km")
 
 
 def test_hover_shows_a_quantity_in_mis_units():

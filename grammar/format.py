@@ -43,7 +43,7 @@ INDENT = "  "
 # ---- the scanner --------------------------------------------------------------------------------
 
 # Token kinds: nl, ws, cont (a backslash line continuation), semi, comment, string, datetime,
-# number, word (names, keywords and units such as km/s^2 or %), op, punct, error.
+# number, word (names, keywords and units such as km/s^2 or %), op, dot, punct, error.
 _PATTERNS = [
     ("nl", r"\r?\n"),
     ("ws", r"[ \t\f]+"),
@@ -54,7 +54,8 @@ _PATTERNS = [
     ("datetime", r"\d{4}-\d{2}-\d{2}(?:T\d{2}:\d{2}(?::\d{2}(?:\.\d+)?)?)?"),
     ("number", r"(?:\d+(?:\.\d*)?|\.\d+)(?:[eE][+-]?\d+)?"),
     ("word", r"(?:[A-Za-z_][A-Za-z0-9_]*|%)(?:\^-?\d+)?(?:[*/](?:[A-Za-z_][A-Za-z0-9_]*|%)(?:\^-?\d+)?)*"),
-    ("op", r"->|<=|>=|==|!=|[<>+\-]"),
+    ("op", r"->|<=|>=|==|!=|[<>+\-*/=]"),
+    ("dot", r"\."),  # a body constant: Moon.radius
     ("punct", r"[{}\[\](),]"),
     ("error", r"."),
 ]
@@ -214,7 +215,9 @@ class _Printer:
 
     @staticmethod
     def _space(prev: str | None, role: str) -> str:
-        if prev is None or role in (",", ")", "]", "(", ";") or prev in ("(", "[", "unary"):
+        if prev is None or role in (",", ")", "]", ";", "dot") or prev in ("(", "[", "unary", "dot"):
+            return ""
+        if role == "(" and prev in ("value", ")", "]"):  # a call, `diag(`; a group after an operator keeps its space
             return ""
         return " "
 
@@ -300,6 +303,8 @@ class _Printer:
                 self.brackets += 1
         elif t.kind == "op" and text == "-" and t.start in self.unary:
             self._put(text, "unary")
+        elif t.kind == "dot":
+            self._put(text, "dot")
         else:
             self._put(text, "op" if t.kind == "op" else "value")
 

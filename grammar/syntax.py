@@ -69,6 +69,15 @@ class Call:
 
 
 @dataclass(frozen=True, slots=True)
+class Attr:
+    """A body constant by name: `Moon.radius`, `Earth.gm`."""
+
+    obj: str
+    attr: str
+    span: Span
+
+
+@dataclass(frozen=True, slots=True)
 class ListValue:
     items: tuple[Value, ...]
     span: Span
@@ -76,7 +85,7 @@ class ListValue:
 
 @dataclass(frozen=True, slots=True)
 class BinOp:
-    op: str  # '+' or '-'
+    op: str  # '+', '-', '*' or '/'
     left: Value
     right: Value
     span: Span
@@ -103,7 +112,7 @@ class Ramp:
     span: Span
 
 
-Value = Union[Number, Quantity, String, Name, Epoch, Call, ListValue, BinOp, Neg, Compare, Ramp]
+Value = Union[Number, Quantity, String, Name, Attr, Epoch, Call, ListValue, BinOp, Neg, Compare, Ramp]
 
 
 @dataclass(frozen=True, slots=True)
@@ -146,14 +155,15 @@ class Timing:
 
 @dataclass(frozen=True, slots=True)
 class Item:
-    category: str  # 'declaration' | 'schedule' | 'event'
-    keyword: str  # mission, spacecraft, ..., measure, initial, midcourse, ...
+    category: str  # 'declaration' | 'schedule' | 'event' | 'let'
+    keyword: str  # mission, spacecraft, ..., measure, initial, midcourse, ..., let
     keyword_span: Span
     name: str | None
     name_span: Span | None
     timing: Timing | None
     block: Block | None
     span: Span
+    value: Value | None = None  # a `let`'s expression
 
 
 @dataclass(frozen=True, slots=True)
@@ -228,6 +238,19 @@ class _Build(Transformer):
 
     def sub(self, meta, ch):
         return BinOp("-", ch[0], ch[1], _meta_span(meta))
+
+    def mul(self, meta, ch):
+        return BinOp("*", ch[0], ch[1], _meta_span(meta))
+
+    def div(self, meta, ch):
+        return BinOp("/", ch[0], ch[1], _meta_span(meta))
+
+    def attr(self, meta, ch):
+        return Attr(str(ch[0]), str(ch[1]), _meta_span(meta))
+
+    def let(self, meta, ch):
+        kw, name, value = ch
+        return Item("let", "let", token_span(kw), str(name), token_span(name), None, None, _meta_span(meta), value)
 
     def neg(self, meta, ch):
         return Neg(ch[0], _meta_span(meta))
@@ -317,6 +340,10 @@ _TERMINAL_WORDS = {
     "MEASURE": "'measure'",
     "PLUS": "'+'",
     "MINUS": "'-'",
+    "STAR": "'*'",
+    "SLASH": "'/'",
+    "EQUAL": "'='",
+    "DOT": "'.'",
     "CMP": "a comparison",
 }
 
@@ -559,7 +586,7 @@ class _Driver:
 # lowering, the formatter, the language server) walks the tree recursively, so the parser refuses
 # deeper input rather than let it overflow the stack; real scenarios nest fewer than ten levels.
 MAX_NESTING = 64
-_NESTING_RULES = frozenset({"block", "list", "call", "add", "sub", "neg", "compare", "ramp"})
+_NESTING_RULES = frozenset({"block", "list", "call", "add", "sub", "mul", "div", "neg", "compare", "ramp"})
 
 
 def _too_deep(tree: Tree) -> Span | None:

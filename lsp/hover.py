@@ -7,8 +7,9 @@ from dataclasses import dataclass
 
 from mis.grammar import syntax as st
 from mis.grammar.diagnostics import Span
+from mis.interpreter.frontend.expressions import as_value, lets_of
 from mis.interpreter.frontend.lower import _Bad, time_spec
-from mis.interpreter.frontend.units import UnitError, convert, dimension_name, mis_unit, parse_unit
+from mis.interpreter.frontend.units import DIMENSIONS, UnitError, convert, dimension_name, mis_unit, parse_unit
 from mis.lsp.analysis import Analysis
 from mis.lsp.docs import class_doc, item_doc, key_doc, plugin_doc
 from mis.lsp.index import Fact, Symbol
@@ -86,6 +87,8 @@ def _describe(a: Analysis, f: Fact) -> str:
         return _unit(f.node.unit)
     if w == "time":
         return _time(a, f)
+    if w == "let":
+        return _let(a, f.node)
     if w == "t0":
         t0 = a.t0
         return "**T0**, the mission epoch" + (f": {_iso(t0)}" if t0 is not None else "")
@@ -100,6 +103,18 @@ def _describe(a: Analysis, f: Fact) -> str:
             )
         return CALL_DOCS.get(name, "")
     return ""  # keywords: their meaning is in the item's or key's hover
+
+
+def _let(a: Analysis, item: st.Item) -> str:
+    """`let NAME = EXPR`: the value it evaluates to, in mis units."""
+    lets = lets_of(a.document.items, [])
+    if item.name not in lets:
+        return f"**`{item.name}`**: a named value (not evaluated: see its diagnostic)"
+    x, dim = lets[item.name]
+    name = dimension_name(dim)
+    unit = mis_unit(name) if name in DIMENSIONS else getattr(as_value(x, dim, item.span), "unit", "")
+    text = f"{x:.10g} {unit}" if unit and unit != "1" else f"{x:.10g}"
+    return f"**`{item.name}`** = {text}\n\n{name.replace('_', ' ')}"
 
 
 def _choice(f: Fact) -> str:

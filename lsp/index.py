@@ -197,6 +197,12 @@ class _Walker:
 
     # -- items
     def item(self, item: st.Item) -> None:
+        if item.category == "let":  # `let h = 100 km`: its hover is the value (lsp/hover.py)
+            self.fact(item.keyword_span, "keyword")
+            if item.name_span is not None:
+                self.fact(item.name_span, "let", item)
+            self.value(item.value, Expected("any"))
+            return
         cls = item_class(item.keyword)
         self.fact(item.keyword_span, "item", item, cls=cls)
         if cls is not None:

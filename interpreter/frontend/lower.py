@@ -19,6 +19,7 @@ from typing import Annotated, Any, Literal, Union, get_args, get_origin
 from pydantic import BaseModel
 
 from mis.interpreter.frontend import plugins
+from mis.interpreter.frontend.expressions import ExprError, expand, lets_of
 from mis.grammar import syntax as st
 from mis.grammar.diagnostics import Diagnostic, Span, did_you_mean, unknown_name
 from mis.interpreter.frontend.model.base import Dim, Flag, MisModel
@@ -173,7 +174,7 @@ def _describe(v: Any) -> str:
     return {
         st.Number: "a number", st.Quantity: "a quantity", st.String: "a string", st.Name: "a name",
         st.Epoch: "an epoch", st.Call: "a call", st.ListValue: "a list", st.BinOp: "an expression",
-        st.Neg: "a negative value", st.Compare: "a comparison", st.Ramp: "a ramp",
+        st.Neg: "a negative value", st.Compare: "a comparison", st.Ramp: "a ramp", st.Attr: "a body constant",
     }.get(type(v), "a value")
 
 
@@ -338,7 +339,7 @@ class Lowering:
         out: dict[str, Any] = {}
         seen_single: dict[str, st.Item] = {}
         names: dict[str, int] = {}
-        for item in doc.items:
+        for item in self._expanded(doc.items):
             if item.category == "declaration":
                 field, cls, many = DECLARATIONS[item.keyword]
                 if many:
@@ -368,6 +369,16 @@ class Lowering:
                 "no 'mission' block: a scenario starts with mission \"TITLE\" { epoch ... }",
                 Span(first.line, first.column, first.line, first.column), code="missing"))
             self.failed.add(("mission",))
+        return out
+
+    def _expanded(self, items: list[st.Item]) -> list[st.Item]:
+        """The items other than `let`, with the lets and expressions in them evaluated
+        (interpreter/frontend/expressions.py)."""
+        errors: list[ExprError] = []
+        lets = lets_of(items, errors)
+        out = [expand(item, lets, errors) for item in items if item.category != "let"]
+        for e in errors:
+            self.error(_Bad(e.message, e.span))
         return out
 
     @staticmethod

@@ -1,0 +1,79 @@
+"""`let NAME = EXPR` and arithmetic over quantities: evaluated at check time, dimension-checked,
+usable wherever a quantity is; the formatter keeps the expression, the hover shows the value.
+Truth: the arithmetic done by hand here on the constants of stdlib/bodies.py (Moon radius
+1737.4 km, GM 4902.800076 km^3/s^2) and the unit factors (1 min = 60 s, 1 deg = pi/180 rad)."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+
+from mis.grammar.format import formatted
+from mis.interpreter.frontend.session import check_text
+from mis.lsp.analysis import analyse
+from mis.lsp.hover import hover
+
+HEADER = 'mission "m" { epoch 2026-02-28T16:27:47.799 UTC }\n'
+LETS = """let h = 100 km
+let r_lo = Moon.radius + h
+let v_circ = sqrt(Moon.gm / r_lo)
+let tilt = 30 deg
+"""
+TEXT = LETS + HEADER + """initial i at T0 {
+  state cartesian ICRF Moon { r [r_lo, 0 km, 0 km]; v [0 km/s, v_circ * cos(tilt), v_circ * sin(tilt)] }
+}
+maneuver m at T0 + 2 * 30 min { dv [1, -2, 3] m/s }
+terminate at T0 + (1 h + 30 min) / 2
+"""
+
+
+def scenario(text: str):
+    checked = check_text(text)
+    assert [d.message for d in checked.diagnostics if d.severity == "error"] == []
+    return checked.loaded.scenario
+
+
+def test_lets_and_expressions_evaluate_where_quantities_are_taken():
+    s = scenario(TEXT)
+    state = s.events[0].state
+    v = math.sqrt(4902.800076 / 1837.4)
+    assert state.r == pytest.approx((1837.4, 0.0, 0.0), abs=1e-12)
+    assert state.v == pytest.approx((0.0, v * math.sqrt(3) / 2, v / 2), rel=1e-12)
+    assert s.events[1].time.offset == 3600.0 and s.events[2].time.offset == 2700.0
+
+
+@pytest.mark.parametrize(("let", "message"), [
+    ("let a = 100 km + 2 s", "cannot add a duration to a length"),
+    ("let b = sin(3 km)", "sin(...) takes an angle, not a length"),
+    ("let c = Mars.colour", "'colour' is not a body constant"),
+    ("let d = sqrt(2 km)", "sqrt(...) takes a positive value whose units have even powers"),
+    ("let e = 1 km / 0", "division by zero"),
+    ("let Moon = 3 km", "'Moon' is a reserved name"),
+    ("let f = T0 + 1 h", "a let's value is a quantity"),
+])
+def test_a_mistake_in_an_expression_is_a_positioned_error(let, message):
+    (d,) = [d for d in check_text(let + "\n" + TEXT).diagnostics if message in d.message]
+    assert d.span.line == 1 and d.span.column >= 5
+
+
+def test_a_let_of_the_wrong_dimension_is_refused_where_it_is_used():
+    text = "let e = 1 km\n" + TEXT.replace("terminate at T0 + (1 h + 30 min) / 2", "terminate at T0 + e")
+    (d,) = [d for d in check_text(text).diagnostics if d.severity == "error"]
+    assert "expected a duration" in d.message and (d.span.line, d.span.column) == (11, 19)
+
+
+def test_the_formatter_keeps_the_expressions_as_written():
+    messy = TEXT.replace("let r_lo = Moon.radius + h", "let r_lo=Moon . radius+h").replace(
+        "2 * 30 min", "2*30 min")
+    out, diags = formatted(messy)
+    assert diags == [] and out == formatted(TEXT)[0]
+    assert "let r_lo = Moon.radius + h\n" in out and "at T0 + 2 * 30 min {" in out
+    assert "terminate at T0 + (1 h + 30 min) / 2\n" in out
+
+
+def test_hover_on_a_let_shows_its_value_in_mis_units():
+    a = analyse(TEXT)
+    h = hover(a, TEXT.index("v_circ"))
+    assert h is not None and f"= {math.sqrt(4902.800076 / 1837.4):.10g} km/s" in h.markdown
+    assert "= 1837.4 km" in hover(a, TEXT.index("r_lo")).markdown

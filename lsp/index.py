@@ -170,16 +170,17 @@ class Index:
 
 def build(doc: st.Document) -> Index:
     """The index of a parsed document."""
-    walker = _Walker()
+    walker = _Walker({i.name: i for i in doc.items if i.category == "let" and i.name is not None})
     for item in doc.items:
         walker.item(item)
     return walker.index.finish()
 
 
 class _Walker:
-    def __init__(self) -> None:
+    def __init__(self, lets: dict[str, st.Item] | None = None) -> None:
         self.index = Index()
         self.unnamed: dict[str, int] = {}
+        self.lets = lets or {}  # `let` items by name: a use of one hovers as its value
 
     # -- recording
     def fact(self, span: Span | None, what: str, node: Any = None, **kw: Any) -> None:
@@ -375,7 +376,9 @@ class _Walker:
                 for x in v.magnitude.items:
                     self.value(x, Expected("any"))
         elif isinstance(v, st.Name):
-            if k == "ref" and exp.ref:
+            if v.name in self.lets and k not in ("ref", "choice", "bool"):
+                self.fact(v.span, "let", self.lets[v.name])
+            elif k == "ref" and exp.ref:
                 self.symbol(exp.ref, v.name, v.span, False)
             elif k in ("choice", "bool"):
                 self.fact(v.span, "choice", v, expected=exp)

@@ -77,3 +77,4 @@ def test_hover_on_a_let_shows_its_value_in_mis_units():
     h = hover(a, TEXT.index("v_circ"))
     assert h is not None and f"= {math.sqrt(4902.800076 / 1837.4):.10g} km/s" in h.markdown
     assert "= 1837.4 km" in hover(a, TEXT.index("r_lo")).markdown
+    assert "= 1837.4 km" in hover(a, TEXT.index("[r_lo") + 1).markdown  # a use of the name

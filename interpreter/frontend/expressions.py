@@ -59,7 +59,7 @@ def evaluate(v: Any, lets: dict[str, Value]) -> Value:
             return lets[v.name]
         raise _NotNumeric
     if isinstance(v, st.Attr):
-        return _attribute(v)
+        return _attribute(v, lets)
     if isinstance(v, st.Neg):
         x, d = evaluate(v.operand, lets)
         return -x, d
@@ -70,12 +70,14 @@ def evaluate(v: Any, lets: dict[str, Value]) -> Value:
     raise _NotNumeric
 
 
-def _attribute(v: st.Attr) -> Value:
+def _attribute(v: st.Attr, lets: dict[str, Value]) -> Value:
     if v.obj not in BODIES:
         raise ExprError(f"unknown body '{v.obj}' (one of {', '.join(BODIES)})", v.span)
     if v.attr not in ATTRIBUTES:
         raise ExprError(f"'{v.attr}' is not a body constant (one of {', '.join(ATTRIBUTES)})", v.span)
     field, dim = ATTRIBUTES[v.attr]
+    if f"{v.obj}.{field}" in lets:  # a `body` declaration's override (`lets_of`)
+        return lets[f"{v.obj}.{field}"]
     return float(getattr(BODIES[v.obj], field)), dim
 
 
@@ -157,7 +159,7 @@ def expand(node: Any, lets: dict[str, Value], errors: list[ExprError]) -> Any:
 
 def lets_of(items: list[st.Item], errors: list[ExprError]) -> dict[str, Value]:
     """The values of the `let` items, in order (a let may use the lets before it)."""
-    lets: dict[str, Value] = {}
+    lets = _overrides(items)
     for item in items:
         if item.category != "let" or item.name is None:
             continue
@@ -173,6 +175,23 @@ def lets_of(items: list[st.Item], errors: list[ExprError]) -> dict[str, Value]:
         except ExprError as e:
             errors.append(e)
     return lets
+
+
+def _overrides(items: list[st.Item]) -> dict[str, Value]:
+    """The constants a `body` declaration gives as plain quantities (`body Moon { radius 1740 km }`),
+    under `BODY.field` (a key no `let` name can be), so that `Moon.radius` is the one in force."""
+    out: dict[str, Value] = {}
+    fields_ = {field for field, _ in ATTRIBUTES.values()}
+    for item in items:
+        if item.category != "declaration" or item.keyword != "body" or item.block is None:
+            continue
+        for s in item.block.statements:
+            if s.key in fields_ and len(s.args) == 1:
+                try:
+                    out[f"{item.name}.{s.key}"] = evaluate(s.args[0], {})
+                except (ExprError, _NotNumeric):
+                    pass  # the lowering reports it
+    return out
 
 
 def _span(v: Any) -> st.Span | None:

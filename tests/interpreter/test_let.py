@@ -78,3 +78,9 @@ def test_hover_on_a_let_shows_its_value_in_mis_units():
     assert h is not None and f"= {math.sqrt(4902.800076 / 1837.4):.10g} km/s" in h.markdown
     assert "= 1837.4 km" in hover(a, TEXT.index("r_lo")).markdown
     assert "= 1837.4 km" in hover(a, TEXT.index("[r_lo") + 1).markdown  # a use of the name
+
+
+def test_a_body_declarations_constant_is_the_one_a_let_reads():
+    s = scenario("body Moon { radius 1740 km }\n" + TEXT)
+    assert s.events[0].state.r[0] == pytest.approx(1840.0, abs=1e-12)
+    assert s.events[0].state.v[1] == pytest.approx(math.sqrt(4902.800076 / 1840.0) * math.sqrt(3) / 2, rel=1e-12)

@@ -163,7 +163,7 @@ def lets_of(items: list[st.Item], errors: list[ExprError]) -> dict[str, Value]:
     for item in items:
         if item.category != "let" or item.name is None:
             continue
-        if item.name in lets or item.name in BODIES or item.name == "T0":
+        if item.name in lets or item.name in BODIES or item.name in ("T0", "altitude"):
             errors.append(ExprError(f"'{item.name}' is already defined" if item.name in lets
                                     else f"'{item.name}' is a reserved name", item.name_span))
             continue

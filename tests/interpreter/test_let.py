@@ -84,3 +84,11 @@ def test_a_body_declarations_constant_is_the_one_a_let_reads():
     s = scenario("body Moon { radius 1740 km }\n" + TEXT)
     assert s.events[0].state.r[0] == pytest.approx(1840.0, abs=1e-12)
     assert s.events[0].state.v[1] == pytest.approx(math.sqrt(4902.800076 / 1840.0) * math.sqrt(3) / 2, rel=1e-12)
+
+
+def test_a_let_gives_an_altitude():
+    text = "let h2 = 50 km * 2\n" + TEXT + "targeting aim at T0 + 10 min { target Moon { r_ca altitude h2 } }\n"
+    aim = next(e for e in scenario(text).events if e.name == "aim")
+    assert aim.target.r_ca == pytest.approx(1837.4, abs=1e-9) and aim.target.altitude == 100.0
+    (d,) = [d for d in check_text("let altitude = 1 km\n" + TEXT).diagnostics if d.severity == "error"]
+    assert d.message == "'altitude' is a reserved name"

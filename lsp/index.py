@@ -170,16 +170,17 @@ class Index:
 
 def build(doc: st.Document) -> Index:
     """The index of a parsed document."""
-    walker = _Walker()
+    walker = _Walker({i.name: i for i in doc.items if i.category == "let" and i.name is not None})
     for item in doc.items:
         walker.item(item)
     return walker.index.finish()
 
 
 class _Walker:
-    def __init__(self) -> None:
+    def __init__(self, lets: dict[str, st.Item] | None = None) -> None:
         self.index = Index()
         self.unnamed: dict[str, int] = {}
+        self.lets = lets or {}  # `let` items by name: a use of one hovers as its value
 
     # -- recording
     def fact(self, span: Span | None, what: str, node: Any = None, **kw: Any) -> None:
@@ -197,6 +198,12 @@ class _Walker:
 
     # -- items
     def item(self, item: st.Item) -> None:
+        if item.category == "let":  # `let h = 100 km`: its hover is the value (lsp/hover.py)
+            self.fact(item.keyword_span, "keyword")
+            if item.name_span is not None:
+                self.fact(item.name_span, "let", item)
+            self.value(item.value, Expected("any"))
+            return
         cls = item_class(item.keyword)
         self.fact(item.keyword_span, "item", item, cls=cls)
         if cls is not None:
@@ -276,6 +283,14 @@ class _Walker:
         models_exp = exp if exp.kind == "model" else exp.item if exp.kind == "list" and exp.item else None
         if models_exp is not None and models_exp.models:
             self._model_statement(s, ki, models_exp)
+            return
+        first = s.args[0] if s.args else None
+        alt = ki.cls.altitudes.get(ki.field or "")
+        if alt is not None and isinstance(first, st.Name) and first.name == "altitude":
+            # `r_ca altitude 100 km`: the word is the altitude's field (model/base.py Altitude)
+            self.fact(first.span, "key", s, cls=ki.cls, key=KeyInfo(first.name, ki.cls, alt.field))
+            for a in s.args[1:]:
+                self.value(a, expected(ki.cls, alt.field))
             return
         value = exp
         for a in s.args:
@@ -361,7 +376,9 @@ class _Walker:
                 for x in v.magnitude.items:
                     self.value(x, Expected("any"))
         elif isinstance(v, st.Name):
-            if k == "ref" and exp.ref:
+            if v.name in self.lets and k not in ("ref", "choice", "bool"):
+                self.fact(v.span, "let", self.lets[v.name])
+            elif k == "ref" and exp.ref:
                 self.symbol(exp.ref, v.name, v.span, False)
             elif k in ("choice", "bool"):
                 self.fact(v.span, "choice", v, expected=exp)

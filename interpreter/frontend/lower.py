@@ -19,6 +19,7 @@ from typing import Annotated, Any, Literal, Union, get_args, get_origin
 from pydantic import BaseModel
 
 from mis.interpreter.frontend import plugins
+from mis.interpreter.frontend.expressions import ExprError, expand, lets_of
 from mis.grammar import syntax as st
 from mis.grammar.diagnostics import Diagnostic, Span, did_you_mean, unknown_name
 from mis.interpreter.frontend.model.base import Dim, Flag, MisModel
@@ -173,7 +174,7 @@ def _describe(v: Any) -> str:
     return {
         st.Number: "a number", st.Quantity: "a quantity", st.String: "a string", st.Name: "a name",
         st.Epoch: "an epoch", st.Call: "a call", st.ListValue: "a list", st.BinOp: "an expression",
-        st.Neg: "a negative value", st.Compare: "a comparison", st.Ramp: "a ramp",
+        st.Neg: "a negative value", st.Compare: "a comparison", st.Ramp: "a ramp", st.Attr: "a body constant",
     }.get(type(v), "a value")
 
 
@@ -307,6 +308,14 @@ def _condition(v: st.Value) -> dict[str, Any]:
     return {"quantity": v.left.name, "op": v.op, "value": _quantity(v.right, dims[v.left.name])}
 
 
+def _is_altitude(args: Sequence[st.Arg]) -> bool:
+    """`altitude 100 km` as a radius's arguments (`altitude -100 km` reads as a subtraction)."""
+    first = args[0] if args else None
+    if isinstance(first, st.BinOp) and first.op == "-":
+        first = first.left
+    return isinstance(first, st.Name) and first.name == "altitude"
+
+
 # ---- the lowering --------------------------------------------------------------------------------
 
 
@@ -330,7 +339,7 @@ class Lowering:
         out: dict[str, Any] = {}
         seen_single: dict[str, st.Item] = {}
         names: dict[str, int] = {}
-        for item in doc.items:
+        for item in self._expanded(doc.items):
             if item.category == "declaration":
                 field, cls, many = DECLARATIONS[item.keyword]
                 if many:
@@ -360,6 +369,16 @@ class Lowering:
                 "no 'mission' block: a scenario starts with mission \"TITLE\" { epoch ... }",
                 Span(first.line, first.column, first.line, first.column), code="missing"))
             self.failed.add(("mission",))
+        return out
+
+    def _expanded(self, items: list[st.Item]) -> list[st.Item]:
+        """The items other than `let`, with the lets and expressions in them evaluated
+        (interpreter/frontend/expressions.py)."""
+        errors: list[ExprError] = []
+        lets = lets_of(items, errors)
+        out = [expand(item, lets, errors) for item in items if item.category != "let"]
+        for e in errors:
+            self.error(_Bad(e.message, e.span))
         return out
 
     @staticmethod
@@ -452,6 +471,12 @@ class Lowering:
                 hints = d.hints + tuple(f"this version of mis has no {kind} plugins yet" for kind in empty)
                 self.error(_Bad(d.message, d.span, hints, d.fixes))
             return
+        alt = cls.altitudes.get(name)
+        if alt is not None and _is_altitude(stmts[0].args):
+            for extra in stmts[1:]:
+                self.error(_Bad(f"'{key}' is given twice", extra.key_span, (f"the first is on line {stmts[0].span.line}",)))
+            self._altitude(out, key, name, alt.field, stmts[0], path)
+            return
         t = _field_type(cls, name)
         item = t.sequence_item()
         if item is not None and _Type.of(item).models():
@@ -467,8 +492,32 @@ class Lowering:
             self.error(_Bad(f"'{key}' is given twice", extra.key_span,
                             (f"the first is on line {stmts[0].span.line}",)))
         value = self._statement_value(stmts[0], t, path + (name,))
-        if value is not None:
+        if name in out:  # `r_ca altitude 100 km` filled it already, or a positional argument did
+            self.error(_Bad(f"'{key}' is given twice", stmts[0].key_span), path + (name,))
+        elif value is not None:
             out[name] = value
+
+    def _altitude(self, out: dict, key: str, radius: str, field: str, s: st.Statement, path: tuple) -> None:
+        """`r_ca altitude 100 km`: the altitude is kept as written, in `field`; the model fills
+        the radius from it (model/base.py, `MisModel.altitudes`)."""
+        p = path + (field,)
+        self.spans[p] = self.spans[path + (radius,)] = s.span
+        first = s.args[0]
+        values = list(s.args[1:]) if isinstance(first, st.Name) else [st.Neg(first.right, _span(first.right)), *s.args[1:]]
+        try:
+            if s.block is not None or len(values) != 1 or isinstance(values[0], st.KeywordArg):
+                extra = s.block if not values else values[1] if len(values) > 1 else values[0]
+                raise _Bad(f"'{key} altitude' takes one length, e.g. {key} altitude 100 km",
+                           _span(extra) or s.key_span)
+            self._note_unit(p, values[0])
+            h = _quantity(values[0], "length")
+        except _Bad as bad:
+            self.error(bad, p)
+            return
+        if field in out:
+            self.error(_Bad(f"the altitude is given twice ('{field}' and '{key} altitude')", s.key_span), p)
+        else:
+            out[field] = h
 
     def _where(self, cls: type[MisModel]) -> str:
         kind = cls.model_fields.get("kind")

@@ -61,6 +61,10 @@ class NominalMode:
         """The sample's generator (measurement noise, execution errors); None outside a sample."""
         return None
 
+    def actual_now(self) -> tuple[np.ndarray, Any] | None:
+        """The actual state now and the actual world's propagator, in a sample; None otherwise."""
+        return None
+
     def actual_propagator(self, propagator: Any) -> Any:
         return propagator
 
@@ -164,6 +168,11 @@ class SampleMode(CovarianceMode):
     @property
     def rng(self) -> np.random.Generator | None:
         return self.sample.rng
+
+    def actual_now(self) -> tuple[np.ndarray, Any] | None:
+        if self.sample.x_actual is None:
+            return None
+        return self.sample.x_actual, self.sample.actual_propagator
 
     def actual_propagator(self, propagator: Any) -> Any:
         return self.sample.actual_propagator

@@ -223,7 +223,7 @@ def handle_predict(ctx: RunContext, node: Node) -> dict[str, Any]:
     if record is None:
         out["note"] = f"the motion relative to {body} is not hyperbolic: no B-plane"
     crossing = _sphere_crossing(e)
-    if ctx.strategy.sample is not None and record is not None:  # simulate: the actual trajectory there
+    if record is not None:  # in a sample, the actual trajectory there too
         flown = _actual_record(ctx, e, body, et, crossing)
         if flown is not None:
             out["bplane_actual"] = flown
@@ -267,9 +267,11 @@ def _actual_record(ctx: RunContext, e: PredictEvent, body: str, et: float,
     """The B-plane of the sample's actual state (the actual world's dynamics from now), at the epoch of
     the prediction, or, for a sphere crossing, where the actual trajectory itself crosses the sphere
     (Newton on |r| − R along the actual propagator)."""
-    sample, v = ctx.sample, ctx.vehicle
-    prop = sample.actual_propagator
-    t, xa = v.et, sample.x_actual
+    now = ctx.strategy.actual_now()
+    if now is None:  # no actual world outside a sample
+        return None
+    xa, prop = now
+    t = ctx.vehicle.et
     if et != t:
         arc = prop.propagate(t, xa, et)
         if arc.t1 != et:

@@ -113,7 +113,7 @@ def _minis(ctx: RunContext, e: ProbeReleaseEvent, name: str, mass: float, body: 
     r_entry = e.entry_radius or ctx.env.radius(body)
     navigated = probe_navigation.navigates(ctx)
     # STEAP PROBS: a sample re-targets the release from its estimate (P_C = P_K in covariance mode)
-    x_from = v.x + ctx.sample.dx_hat[:6] if navigated and ctx.sample is not None else v.x
+    x_from = ctx.strategy.estimate(v.x) if navigated else v.x
     problem = MiniprobeProblem(
         prop, v.et, x_from, body, [tuple(s) for s in e.sites], r_entry,
         site_frame=frames.body_equatorial(body, v.et) if body in frames.IAU_ROTATION else np.eye(3),

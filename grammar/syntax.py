@@ -70,11 +70,17 @@ class Call:
 
 @dataclass(frozen=True, slots=True)
 class Attr:
-    """A body constant by name: `Moon.radius`, `Earth.gm`."""
+    """A dotted name: a body constant `Moon.radius`, `Earth.gm`, or a path into the scenario
+    `tli.dv.x` (a targeting control), whose parts after the second are `more`."""
 
     obj: str
     attr: str
     span: Span
+    more: tuple[str, ...] = ()
+
+    @property
+    def parts(self) -> tuple[str, ...]:
+        return (self.obj, self.attr, *self.more)
 
 
 @dataclass(frozen=True, slots=True)
@@ -246,7 +252,7 @@ class _Build(Transformer):
         return BinOp("/", ch[0], ch[1], _meta_span(meta))
 
     def attr(self, meta, ch):
-        return Attr(str(ch[0]), str(ch[1]), _meta_span(meta))
+        return Attr(str(ch[0]), str(ch[1]), _meta_span(meta), tuple(str(c) for c in ch[2:]))
 
     def let(self, meta, ch):
         kw, name, value = ch

@@ -71,6 +71,8 @@ def evaluate(v: Any, lets: dict[str, Value]) -> Value:
 
 
 def _attribute(v: st.Attr, lets: dict[str, Value]) -> Value:
+    if v.more:
+        raise ExprError(f"'{'.'.join(v.parts)}' is not a body constant (BODY.radius, BODY.gm, BODY.j2)", v.span)
     if v.obj not in BODIES:
         raise ExprError(f"unknown body '{v.obj}' (one of {', '.join(BODIES)})", v.span)
     if v.attr not in ATTRIBUTES:
@@ -131,7 +133,9 @@ def _foldable(v: Any, lets: dict[str, Value]) -> bool:
         return v.name in lets
     if isinstance(v, st.Neg):
         return _foldable(v.operand, lets)
-    return isinstance(v, (st.BinOp, st.Attr)) or (isinstance(v, st.Call) and v.name in FUNCTIONS)
+    if isinstance(v, st.Attr):  # a body constant; `tli.dv.x`, a path into the scenario, stays as written
+        return v.obj in BODIES and not v.more
+    return isinstance(v, st.BinOp) or (isinstance(v, st.Call) and v.name in FUNCTIONS)
 
 
 def expand(node: Any, lets: dict[str, Value], errors: list[ExprError]) -> Any:

@@ -117,10 +117,13 @@ def build(s: Scenario, t0: float, initial_epochs: dict[str, float] | None = None
     """The graph of a validated scenario; its diagnostics say what cannot be run.
     `initial_epochs`: epochs of initial states solved before the run (a zero iterate's injection)."""
     nodes: dict[str, Node] = {}
+    first = next((e.name for e in s.events if e.kind == "initial"), None)
     for i, e in enumerate(s.events):
         if e.name in nodes:
             continue  # a duplicate name: reported by the name checks
         time = e.time or TimeSpec(base="T0")
+        if e.time is None and e.kind != "initial" and first is not None:  # a general targeting block:
+            time = TimeSpec(relation="after", base="event", event=first)  # reported right after the start
         if initial_epochs and e.name in initial_epochs:
             time = TimeSpec(base="T0", offset=initial_epochs[e.name] - t0)
         node = Node(e.name, e.kind, e, i)

@@ -31,7 +31,18 @@ from mis.interpreter.frontend.model.scenario import (
     Schedule,
     Window,
 )
+from mis.interpreter.frontend.model.targeting import (
+    CONTROL_PATHS,
+    COSTS,
+    TIME_QUANTITIES,
+    Control,
+    Cost,
+    Goal,
+    control_dimension,
+    goal_dimension,
+)
 from mis.interpreter.frontend.model.types import GEOMETRIC_EVENTS, Covariance, Epoch, Profile, TimeSpec
+from mis.stdlib import quantities
 from mis.interpreter.frontend.units import DIMENSIONS, UnitError, convert
 
 
@@ -306,6 +317,111 @@ def _condition(v: st.Value) -> dict[str, Any]:
     if v.op not in ("<", "<=", ">", ">="):
         raise _Bad("use <, <=, > or >= in a condition", v.span)
     return {"quantity": v.left.name, "op": v.op, "value": _quantity(v.right, dims[v.left.name])}
+
+
+def _in(v: st.Value, dim: str) -> float:
+    """A quantity of `dim`; a plain number for a ratio (an eccentricity)."""
+    return _number(v) if dim == "ratio" and not isinstance(v, st.Quantity) else _quantity(v, dim)
+
+
+def _words(args: Sequence[st.Arg], block: st.Block | None, words: Sequence[str], where: str) -> dict[str, st.Value]:
+    """`guess 3 km/s perturb 1 m/s` (or the same as a block's statements) -> {word: value}."""
+    pairs = [(a, b) for a, b in zip(args[::2], args[1::2], strict=False)]
+    if len(args) % 2:
+        raise _Bad(f"'{getattr(args[-1], 'name', '')}' needs a value" if isinstance(args[-1], st.Name)
+                   else f"expected one of {', '.join(words)} before this value", _span(args[-1]))
+    pairs += [(st.Name(s.key, s.key_span), s.args[0] if s.args else None) for s in (block.statements if block else ())]
+    out: dict[str, st.Value] = {}
+    for w, v in pairs:
+        if not isinstance(w, st.Name):
+            raise _Bad(f"expected one of {', '.join(words)}, not {_describe(w)}", _span(w))
+        if w.name not in words:
+            raise unknown_as_bad(f"word in {where}", w.name, list(words), w.span)
+        if v is None or isinstance(v, st.KeywordArg):
+            raise _Bad(f"'{w.name}' needs a value", w.span)
+        out[w.name] = v
+    return out
+
+
+def _control(args: Sequence[st.Arg], block: st.Block | None, spans: dict, path: tuple) -> dict[str, Any]:
+    """`vary tli.dv.x guess 3.1 km/s perturb 1 m/s bounds [2.5, 3.5] km/s` -> Control."""
+    first = args[0] if args else None
+    if not isinstance(first, st.Attr):
+        raise _Bad(f"expected what to vary: {CONTROL_PATHS}", _span(first))
+    event, rest = first.parts[0], first.parts[1:]
+    dim = control_dimension(rest)
+    if dim is None:
+        raise _Bad(f"'{'.'.join(first.parts)}' is not a control: vary {CONTROL_PATHS}", first.span)
+    spans[path + ("event",)] = spans[path + ("path",)] = first.span
+    out: dict[str, Any] = {"event": event, "path": list(rest)}
+    for word, v in _words(args[1:], block, ("guess", "perturb", "bounds"), "vary").items():
+        spans[path + (word,)] = _span(v)
+        if word == "bounds":
+            if dim == "ratio" and not isinstance(v, st.Quantity):
+                out["lower"], out["upper"] = _vector(v, None, 2)
+            else:
+                out["lower"], out["upper"] = _vector(v, dim, 2)
+        else:
+            out[word] = _in(v, dim)
+    return out
+
+
+def _quantity_call(v: st.Value | None, costs: bool) -> dict[str, Any]:
+    """`apoapsis(Earth)`, `flight_time(tli)` (or, for a cost, `total_dv`) -> quantity and its argument."""
+    names = [*quantities.names(), *TIME_QUANTITIES, *(COSTS if costs else ())]
+    if costs and isinstance(v, st.Name) and v.name in COSTS:
+        return {"quantity": v.name}
+    if not (isinstance(v, st.Call) and len(v.args) == 1 and isinstance(v.args[0], st.Name)):
+        if isinstance(v, (st.Name, st.Call)):
+            word = v.name
+            if word not in names:
+                raise unknown_as_bad("quantity", word, names, getattr(v, "name_span", v.span))
+            if word in COSTS:
+                raise _Bad(f"{word} is a cost (`minimize {word}`), not a quantity at an event", v.span)
+        raise _Bad("expected a quantity about a body such as apoapsis(Earth), or flight_time(EVENT)", _span(v))
+    if v.name not in names:
+        raise unknown_as_bad("quantity", v.name, names, v.name_span)
+    key = "since" if v.name in TIME_QUANTITIES else "body"
+    return {"quantity": v.name, key: v.args[0].name}
+
+
+def _goal(args: Sequence[st.Arg], spans: dict, path: tuple) -> dict[str, Any]:
+    """`apoapsis(Earth) at tli == 42164 km tol 1 km` (or `<=`, `>=` for a constraint) -> Goal."""
+    out = _quantity_call(args[0] if args else None, costs=False)
+    at = args[1] if len(args) > 1 else None
+    form = "QUANTITY(BODY) at EVENT == VALUE tol TOL"
+    if not (isinstance(at, st.KeywordArg) and at.keyword == "at" and isinstance(at.value, st.Compare)
+            and isinstance(at.value.left, st.Name)):
+        raise _Bad(f"expected `at EVENT == VALUE` after the quantity: {form}", _span(at) or _span(args[0]))
+    cmp_ = at.value
+    if cmp_.op not in ("==", "<=", ">="):
+        raise _Bad(f"use ==, <= or >= (not {cmp_.op}): {form}", cmp_.span)
+    dim = goal_dimension(out["quantity"])
+    spans[path + ("event",)] = cmp_.left.span
+    spans[path + ("value",)] = _span(cmp_.right)
+    out.update(event=cmp_.left.name, op=cmp_.op, value=_in(cmp_.right, dim))
+    words = _words(args[2:], None, ("tol",), "achieve")
+    if "tol" in words:
+        spans[path + ("tol",)] = _span(words["tol"])
+        out["tol"] = _in(words["tol"], dim)
+    return out
+
+
+def _cost(args: Sequence[st.Arg], spans: dict, path: tuple) -> dict[str, Any]:
+    """`minimize total_dv`, `minimize fuel`, `minimize periapsis(Moon) at loi` -> Cost."""
+    out = _quantity_call(args[0] if args else None, costs=True)
+    at = args[1] if len(args) > 1 else None
+    if out["quantity"] in COSTS:
+        if at is not None:
+            raise _Bad(f"{out['quantity']} is counted over the block's events: it takes no `at`", _span(at))
+        return out
+    if not (isinstance(at, st.KeywordArg) and at.keyword == "at" and isinstance(at.value, st.Name)):
+        raise _Bad("expected `at EVENT` after the quantity: minimize QUANTITY(BODY) at EVENT", _span(at) or _span(args[0]))
+    spans[path + ("event",)] = at.value.span
+    out["event"] = at.value.name
+    if len(args) > 2:
+        raise _Bad("minimize takes one quantity", _span(args[2]))
+    return out
 
 
 def _is_altitude(args: Sequence[st.Arg]) -> bool:
@@ -627,6 +743,12 @@ class Lowering:
             return _covariance_call(first)
         if issubclass(base, Condition):
             return _condition(first)
+        if issubclass(base, Control):
+            return _control(list(args), block, self.spans, self._current)
+        if issubclass(base, Goal):
+            return _goal(list(args), self.spans, self._current)
+        if issubclass(base, Cost):
+            return _cost(list(args), self.spans, self._current)
         return _NOT_SPECIAL
 
     def _covariance_block(self, block: st.Block) -> dict[str, Any]:

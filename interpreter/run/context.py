@@ -25,10 +25,12 @@ if TYPE_CHECKING:
 class Failure(RuntimeError):
     """A handler that cannot complete: reported as the run's result, with event and epoch."""
 
-    def __init__(self, message: str, et: float | None, event: str | None = None):
+    def __init__(self, message: str, et: float | None, event: str | None = None,
+                 record: dict[str, Any] | None = None):
         super().__init__(message)
         self.et = et
         self.event = event
+        self.record = record  # the failed event's report, kept in the run's events and the MCAP
 
 
 @dataclass
@@ -62,6 +64,7 @@ class RunContext:
     law_state: dict[str, dict[str, Any]] = field(default_factory=dict)
     recorders: list[Any] = field(default_factory=list)  # the runner's, for the records of released probes
     probe_nav: dict[str, dict[str, Any]] = field(default_factory=dict)  # released probe -> its measurement counts
+    targeted: dict[str, dict[str, Any]] = field(default_factory=dict)  # general targeting block -> its record
 
     @property
     def nav(self) -> CovarianceLayer | None:

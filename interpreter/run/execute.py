@@ -63,36 +63,47 @@ def reach(s: Scenario, graph: EventGraph, start: float) -> tuple[float, float]:
     return min(known) - WINDOW_MARGIN, max(*known, start + d) + d + WINDOW_MARGIN
 
 
-def run(s: Scenario, mode: str, out: Path | None, recorders: list[Recorder] | None = None, *,
-        seed: int = 0, index: int = 0, solved: dict | None = None) -> RunResult:
-    """Run a scenario in `mode`; with `out`, write out/run.mcap and out/summary.json. A simulation
-    draws its random numbers from numpy.random.default_rng([seed, index]). `solved`: the initial
-    states already solved (a Monte Carlo worker solves them once)."""
+def context(s: Scenario, mode: str, *, seed: int = 0, index: int = 0, solved: dict | None = None,
+            ) -> tuple[RunContext, EventGraph]:
+    """The run context and event graph of a run of `s` in `mode` (a Failure: it cannot start)."""
     env = environment(s)
     make_propagator = make_propagator_for(s)
     propagator = make_propagator(env)
     sc = s.vehicle()
     t0 = s.mission.epoch.et
     vehicle = Vehicle(sc.name if sc else "spacecraft", t0, None, sc.mass if sc else None)
-    recs = list(recorders or [])
-    if out is not None:
-        files.begin(out, s.mission.title, mode)  # summary.json says "running" until the run ends
-        recs += [McapRecorder(out / "run.mcap", s.mission.center, env=env),
-                 SummaryRecorder(out / "summary.json")]
     if solved is None:
-        try:
-            solved = solve_initial_states(s, env, propagator)
-        except Failure as e:
-            return failed_before_start(s, mode, e, recs)
+        solved = solve_initial_states(s, env, propagator)
     graph = build(s, t0, {name: v.et for name, v in solved.items()})
     start = min((n.et for n in graph.nodes.values() if n.kind == "initial" and n.et is not None), default=t0)
     env.window = reach(s, graph, start)  # a shifted ephemeris is refit there only
     ctx = RunContext(s, mode, env, propagator, vehicle, start, s.mission.center, graph=graph,
                      make_propagator=make_propagator, solved=solved)
+    ctx.strategy = strategy(mode, ctx, seed, index)
+    return ctx, graph
+
+
+def run(s: Scenario, mode: str, out: Path | None, recorders: list[Recorder] | None = None, *,
+        seed: int = 0, index: int = 0, solved: dict | None = None) -> RunResult:
+    """Run a scenario in `mode`; with `out`, write out/run.mcap and out/summary.json. A simulation
+    draws its random numbers from numpy.random.default_rng([seed, index]). `solved`: the initial
+    states already solved (a Monte Carlo worker solves them once). General targeting blocks are
+    solved first (interpreter/run/general_targeting.py), and the run flies their solution."""
+    recs = list(recorders or [])
+    if out is not None:
+        files.begin(out, s.mission.title, mode)  # summary.json says "running" until the run ends
+        recs += [McapRecorder(out / "run.mcap", s.mission.center, env=environment(s)),
+                 SummaryRecorder(out / "summary.json")]
+    targeted: dict = {}
+    if any(e.kind == "targeting" and e.general for e in s.events):
+        from mis.interpreter.run.general_targeting import solve_all
+
+        s, targeted = solve_all(s)
     try:
-        ctx.strategy = strategy(mode, ctx, seed, index)
+        ctx, graph = context(s, mode, seed=seed, index=index, solved=solved)
     except Failure as e:
         return failed_before_start(s, mode, e, recs)
+    ctx.targeted = targeted
     return Runner(ctx, graph, recs).run()
 
 

@@ -137,6 +137,10 @@ class Runner:
         except (PropagationError, EphemerisRangeError, Failure) as e:
             et = getattr(e, "et", None)
             event = getattr(e, "event", None) or "propagation"
+            if getattr(e, "record", None) is not None and event in self.graph.nodes:  # its report stays
+                node = self.graph.nodes[event]
+                self._emit_event({"name": event, "kind": node.kind, "et": et,
+                                  "utc": et_to_iso(et) if et is not None else None, **e.record})
             self.result.status = "failed"
             self.result.failure = {"event": event, "et": et, "utc": et_to_iso(et) if et is not None else None,
                                    "message": str(e)}

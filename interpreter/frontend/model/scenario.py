@@ -15,6 +15,7 @@ from mis.interpreter.frontend import plugins
 from mis.stdlib import catalog
 from mis.interpreter.frontend.model.base import Altitude, Dim, Flag, MisModel, Ref
 from mis.interpreter.frontend.model.kinds import event_kind, written
+from mis.interpreter.frontend.model.targeting import Control, Cost, Goal
 from mis.interpreter.frontend.model.types import (
     C3,
     GM,
@@ -538,7 +539,15 @@ class ManeuverEvent(EventBase):
         "depletion integrated); finite_equivalent: the finite burn that reaches the impulsive trajectory's "
         "state, found by targeting; pulse_train: STEAP's pulses centred on this epoch (4.60)-(4.70).")
     engine: Annotated[str, Ref("engine")] | None = Field(None, description="The engine (fuel accounting).")
+    duration: Duration | None = Field(None, gt=0, description="model finite: the burn's duration (dv then "
+                                      "gives only its direction); default: as long as the ideal |dv| needs.")
     pulse: Pulse | None = Field(None, description="The pulses of model pulse_train.")
+
+    @model_validator(mode="after")
+    def _duration_is_finite(self) -> ManeuverEvent:
+        if self.duration is not None and self.model != "finite":
+            raise ValueError("a maneuver's duration belongs to model finite")
+        return self
 
 
 class Condition(MisModel):
@@ -588,20 +597,80 @@ class MidcourseEvent(EventBase):
 
 @event_kind("mis.interpreter.run.handlers.targeting:handle_targeting")
 class TargetingEvent(EventBase):
-    """Nonlinear targeting (NOMNAL): the ΔV at this point that meets the targets."""
+    """Nonlinear targeting. With `target`: the ΔV at this point that meets the targets at a body
+    (NOMNAL). With `vary` and `achieve` (or `minimize`): a general targeting block, solved on the
+    whole mission before the run by differential correction or an optimizer, which changes the
+    varied values of other events; it has no time of its own."""
 
     kind: Literal["targeting"] = "targeting"
-    target: Target = Field(description="The target conditions (STEAP target codes).")
+    target: Target | None = Field(None, description="The target conditions (STEAP target codes).")
     controls: Literal["cartesian", "spherical", "injection_time"] = Field(
         "cartesian", description="Cartesian ΔV, spherical ΔV (speed, in-plane and out-of-plane turns; "
         "STEAP (4.41)), or Cartesian ΔV plus the injection time (MULTAR; only right after the initial state).")
-    method: Literal["newton", "descent"] = Field("newton", description="Newton-Raphson, or steepest descent "
-                                                  "/ conjugate gradient (DESENT).")
+    vary: list[Control] = Field(default_factory=list, description="A control of a general targeting block: "
+                                "`vary tli.dv.x guess 3.1 km/s perturb 1 m/s bounds [2.5, 3.5] km/s` (a ΔV "
+                                "component, `EVENT.at`, `EVENT.duration`, `EVENT.state.ELEMENT`).")
+    achieve: list[Goal] = Field(default_factory=list, description="A goal: `achieve apoapsis(Earth) at tli == "
+                                "42164 km tol 1 km` (a quantity about a body just after an event, or "
+                                "`flight_time(EVENT)`).")
+    constraint: list[Goal] = Field(default_factory=list, description="A constraint of `minimize`: "
+                                   "`constraint periapsis(Moon) at loi >= 1800 km`, or `==` with a tol.")
+    minimize: Cost | None = Field(None, description="The cost an optimizer minimizes: `minimize total_dv`, "
+                                  "`minimize fuel`, or `minimize QUANTITY(BODY) at EVENT`.")
+    method: Literal["newton", "descent", "slsqp", "trust_constr"] = Field(
+        "newton", description="Newton-Raphson (damped, with a line search for `vary`), steepest descent (the "
+        "flyby form, DESENT), or for `minimize` scipy's SLSQP or trust-constr.")
+    jacobian: Literal["central", "forward"] = Field("central", description="Finite differences of the "
+                                                    "general form's Jacobian, with each control's perturb.")
     max_iterations: int = Field(20, gt=0, description="Iteration limit (STEAP NITS).")
     dv_max: Velocity | None = Field(None, gt=0, description="Largest step (STEAP DVMAX).")
     pole: Literal["ecliptic", "equator"] = Field("ecliptic", description="B-plane reference pole.")
     compute_only: Annotated[bool, Flag()] = Field(False, description="Compute and report, do not execute.")
     engine: Annotated[str, Ref("engine")] | None = Field(None, description="The engine (fuel accounting).")
+
+    @model_validator(mode="after")
+    def _one_form(self) -> TargetingEvent:
+        general = bool(self.vary or self.achieve or self.constraint or self.minimize)
+        if not general:
+            if self.target is None:
+                raise ValueError(f"targeting '{self.name}' needs `target BODY {{ ... }}`, or `vary` and `achieve`")
+            return self
+        if self.target is not None:
+            raise ValueError("`target` is the flyby form of targeting; a block with `vary` states its goals "
+                             "with `achieve`")
+        if not self.vary:
+            raise ValueError(f"targeting '{self.name}' varies nothing: add `vary EVENT.PATH ...`")
+        optimizer = self.method in ("slsqp", "trust_constr")
+        if optimizer != (self.minimize is not None):
+            raise ValueError("`minimize` is solved by method slsqp or trust_constr, and those need a `minimize`"
+                             if optimizer else "`minimize` needs method slsqp or trust_constr")
+        if self.method == "descent":
+            raise ValueError("method descent is the flyby form's; a `vary` block uses newton")
+        if not optimizer and not self.achieve:
+            raise ValueError(f"targeting '{self.name}' has nothing to achieve: add `achieve QUANTITY(BODY) at "
+                             "EVENT == VALUE tol TOL`")
+        if optimizer and self.achieve:
+            raise ValueError("with `minimize`, goals are constraints: write `constraint ... == VALUE tol TOL`")
+        for g in self.achieve:
+            if g.op != "==" or g.tol is None:
+                raise ValueError(f"`achieve {g.label}` needs `== VALUE tol TOL`")
+        for g in self.constraint:
+            if g.op == "==" and g.tol is None:
+                raise ValueError(f"the equality constraint {g.label} needs a tol")
+        if self.time is not None:
+            raise ValueError("a targeting block with `vary` is solved before the run on the whole mission: "
+                             "it has no time (remove the `at ...`)")
+        return self
+
+    @property
+    def general(self) -> bool:
+        return bool(self.vary)
+
+    @model_validator(mode="after")
+    def _timed(self) -> TargetingEvent:  # replaces EventBase._timed: the general form has no time
+        if self.time is None and self.target is not None:
+            raise ValueError(f"targeting '{self.name}' needs a time: `at TIME` or `after TIME`")
+        return self
 
 
 class OrbitTarget(MisModel):

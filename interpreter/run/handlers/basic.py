@@ -30,6 +30,7 @@ from mis.interpreter.frontend.model.scenario import (
 from mis.interpreter.frontend.model.types import TimeSpec
 from mis.stdlib import bplane, conics, frames, injection, reports
 from mis.stdlib.burns import (
+    G0,
     Engine,
     coast,
     equivalent_finite_burn,
@@ -132,7 +133,7 @@ def _finite(ctx: RunContext, e: ManeuverEvent, dv: np.ndarray, engine: Engine | 
         raise Failure(f"a {e.model} burn needs a numerical propagator (nbody)", v.et, e.name)
     m0, size = v.mass, float(np.linalg.norm(dv))
     if e.model == "finite":
-        t_b = engine.burn_time(m0, size)
+        t_b = e.duration if e.duration is not None else engine.burn_time(m0, size)
         burn = finite_burn(accel, v.et, v.x, m0, engine, dv, t_b)
         t1, x1, fuel, direction, t_ign = burn.t1, burn.x1, burn.fuel, burn.direction, v.et
     else:
@@ -144,6 +145,8 @@ def _finite(ctx: RunContext, e: ManeuverEvent, dv: np.ndarray, engine: Engine | 
         burn = finite_burn(accel, t_ign, x_ign, m0, engine, eq.direction, eq.duration)
         t1, x1, fuel, direction, t_b = burn.t1, burn.x1, burn.fuel, burn.direction, eq.duration
     v.et, v.x, v.mass = t1, x1, m0 - fuel
+    if e.duration is not None:  # the ideal ΔV of the burn flown, by the rocket equation
+        size = engine.isp * G0 * math.log(m0 / (m0 - fuel))
     ra, dec = math.atan2(direction[1], direction[0]), math.asin(float(np.clip(direction[2], -1, 1)))
     return {"dv_km_s": [float(c) for c in dv], "dv_m_s": size * 1e3, "fuel_kg": float(fuel), "burn_s": float(t_b),
             "ignition_utc": et_to_iso(t_ign), "burnout_utc": et_to_iso(t1), "mass_kg": v.mass,

@@ -81,6 +81,15 @@ def _unit_value(name: str, value: float) -> float:
 
 def handle_targeting(ctx: RunContext, node: Node) -> dict[str, Any]:
     e: TargetingEvent = node.event  # type: ignore[assignment]
+    if e.general:  # solved before the run (interpreter/run/general_targeting.py): its report
+        record = ctx.targeted.get(e.name, {"converged": False, "reason": "not solved before the run"})
+        out = {"targeting": record}
+        if not record["converged"]:
+            last = "; ".join(f"{g['name']} {g['residual']:+.6g}" for g in record.get("goals", [])
+                             if g.get("residual") is not None)
+            raise Failure(f"targeting '{e.name}' did not converge: {record['reason']}"
+                          + (f" (last residuals, km s kg rad: {last})" if last else ""), ctx.vehicle.et, e.name, out)
+        return out
     problem = flyby_problem(ctx, e.target, e.controls, e.pole)
     tol = [TOLERANCE.get(name, 1e-3) for name in problem.residual_names]
     res = target_flyby(problem, tol=tol, method=e.method, max_iterations=e.max_iterations, dv_max=e.dv_max)

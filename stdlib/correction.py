@@ -13,7 +13,9 @@ its tolerance.
 
 `optimize` minimizes a cost with equality and inequality constraints through scipy.optimize
 (SLSQP or trust-constr), with the same finite-difference Jacobians, variables scaled by
-1000 h_i, the cost by its value at the guess and the constraints by their tolerances.
+1000 h_i, the cost by its value at the guess and each constraint by max(1000 tol, 1e-3 |value|);
+converged when the optimizer succeeds (or SLSQP finds no descent left) with every constraint
+within its tolerance.
 
 A flight that fails (an impact, a geometric event never reached) raises EvaluationError: a
 line search treats it as no decrease, at the guess it is the reported reason. Nothing here
@@ -22,6 +24,7 @@ raises for a numerical failure: the result says `converged` False and why, with 
 
 from __future__ import annotations
 
+import warnings
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
@@ -207,6 +210,7 @@ def optimize(problem: Problem, u0: Any, perturb: Any, lower: Any = None, upper: 
         return CorrectionResult(False, u0, None, 0, flat.count, [], f"the first guess cannot be flown: {e}")
     c_scale = max(abs(first[0]), 1e-12)
     sign = np.array([1.0 if op in ("==", ">=") else -1.0 for op in problem.ops])
+    g_scale = np.maximum(np.maximum(1e3 * problem.tol, 1e-3 * np.abs(problem.bound)), 1e-12)
 
     def _vals(x: np.ndarray) -> np.ndarray:
         u = x * scale
@@ -214,7 +218,7 @@ def optimize(problem: Problem, u0: Any, perturb: Any, lower: Any = None, upper: 
             v = flat(u)
         except EvaluationError:
             return np.full(1 + len(problem.ops), np.nan)
-        return np.concatenate(([v[0] / c_scale], sign * (v[1:] - problem.bound) / problem.tol))
+        return np.concatenate(([v[0] / c_scale], sign * (v[1:] - problem.bound) / g_scale))
 
     def _jac(x: np.ndarray) -> np.ndarray:
         return jacobian(_vals, x, h / scale, lo / scale, hi / scale, central=central)
@@ -238,12 +242,14 @@ def optimize(problem: Problem, u0: Any, perturb: Any, lower: Any = None, upper: 
     _note(u0 / scale)
     options: dict[str, Any] = {"maxiter": max_iterations}
     if method == "slsqp":
-        options["ftol"] = 1e-10
+        options["ftol"] = 1e-9
     else:
         options.update(xtol=1e-10, gtol=1e-10)
-    res = so.minimize(lambda x: _vals(x)[0], u0 / scale, jac=lambda x: _jac(x)[0], bounds=bounds,
-                      constraints=cons, method="SLSQP" if method == "slsqp" else "trust-constr",
-                      callback=_note, options=options)
+    with warnings.catch_warnings():  # trust-constr's quasi-Newton update at a converged step (delta_grad 0)
+        warnings.filterwarnings("ignore", message="delta_grad == 0.0", category=UserWarning)
+        res = so.minimize(lambda x: _vals(x)[0], u0 / scale, jac=lambda x: _jac(x)[0], bounds=bounds,
+                          constraints=cons, method="SLSQP" if method == "slsqp" else "trust-constr",
+                          callback=_note, options=options)
     u = np.clip(res.x * scale, lo, hi)
     try:
         v = flat(u)
@@ -253,7 +259,11 @@ def optimize(problem: Problem, u0: Any, perturb: Any, lower: Any = None, upper: 
         _note(u / scale)
     viol = sign * (v[1:] - problem.bound) / problem.tol
     feasible = all((abs(viol[i]) <= 1.0) if op == "==" else viol[i] >= -1.0 for i, op in enumerate(problem.ops))
-    converged = bool(res.success) and feasible
-    reason = "" if converged else (f"the optimizer stopped: {res.message}" if not res.success
-                                   else "the optimizer stopped outside the constraints' tolerances")
+    # SLSQP's "positive directional derivative" (status 8) at a feasible point: no descent is left to
+    # the precision of the finite differences, which is the optimum this problem can be solved to
+    stalled = method == "slsqp" and res.status == 8
+    converged = bool(res.success or stalled) and feasible
+    reason = "" if converged else (f"the optimizer stopped: {res.message}" if not feasible and not res.success
+                                   else "the optimizer stopped outside the constraints' tolerances" if not feasible
+                                   else f"the optimizer stopped: {res.message}")
     return CorrectionResult(converged, u, v[1:], int(res.nit), flat.count, history, reason, cost=float(v[0]))

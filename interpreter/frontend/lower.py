@@ -336,7 +336,7 @@ def _words(args: Sequence[st.Arg], block: st.Block | None, words: Sequence[str],
         if not isinstance(w, st.Name):
             raise _Bad(f"expected one of {', '.join(words)}, not {_describe(w)}", _span(w))
         if w.name not in words:
-            raise unknown_as_bad(f"word in {where}", w.name, list(words), w.span)
+            raise unknown_as_bad(f"word in `{where}`:", w.name, list(words), w.span)
         if v is None or isinstance(v, st.KeywordArg):
             raise _Bad(f"'{w.name}' needs a value", w.span)
         out[w.name] = v
@@ -382,12 +382,20 @@ def _quantity_call(v: st.Value | None, costs: bool) -> dict[str, Any]:
     if v.name not in names:
         raise unknown_as_bad("quantity", v.name, names, v.name_span)
     key = "since" if v.name in TIME_QUANTITIES else "body"
-    return {"quantity": v.name, key: v.args[0].name}
+    return {"quantity": v.name, key: v.args[0].name, "_span": v.args[0].span}
+
+
+def _arg_span(out: dict[str, Any], spans: dict, path: tuple) -> None:
+    span = out.pop("_span", None)
+    for key in ("body", "since"):
+        if key in out:
+            spans[path + (key,)] = span
 
 
 def _goal(args: Sequence[st.Arg], spans: dict, path: tuple) -> dict[str, Any]:
     """`apoapsis(Earth) at tli == 42164 km tol 1 km` (or `<=`, `>=` for a constraint) -> Goal."""
     out = _quantity_call(args[0] if args else None, costs=False)
+    _arg_span(out, spans, path)
     at = args[1] if len(args) > 1 else None
     form = "QUANTITY(BODY) at EVENT == VALUE tol TOL"
     if not (isinstance(at, st.KeywordArg) and at.keyword == "at" and isinstance(at.value, st.Compare)
@@ -410,6 +418,7 @@ def _goal(args: Sequence[st.Arg], spans: dict, path: tuple) -> dict[str, Any]:
 def _cost(args: Sequence[st.Arg], spans: dict, path: tuple) -> dict[str, Any]:
     """`minimize total_dv`, `minimize fuel`, `minimize periapsis(Moon) at loi` -> Cost."""
     out = _quantity_call(args[0] if args else None, costs=True)
+    _arg_span(out, spans, path)
     at = args[1] if len(args) > 1 else None
     if out["quantity"] in COSTS:
         if at is not None:

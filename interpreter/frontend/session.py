@@ -9,7 +9,7 @@ from pathlib import Path
 
 from mis.grammar.diagnostics import Diagnostic, Source, has_errors
 from mis.grammar.syntax import Document
-from mis.interpreter.frontend import guards, physical
+from mis.interpreter.frontend import guards, physical, targeting_checks
 from mis.interpreter.frontend.files import FilePolicy, FileRefused, read_regular
 from mis.interpreter.frontend.graph import EventGraph, build
 from mis.interpreter.frontend.load import Loaded, load_json, load_text
@@ -89,6 +89,7 @@ def finish(source: Source, loaded: Loaded, policy: FilePolicy | None = None) -> 
             loaded = Loaded(scenario, [*loaded.diagnostics, *found], loaded.document)
             diags.extend(found)
         diags.extend(physical.check(scenario))
+        diags.extend(targeting_checks.check(scenario))
         graph = build(scenario, scenario.mission.epoch.et)
         written = loaded.document is not None and any(i.keyword == "initial" for i in loaded.document.items)
         # an initial event the file has but that was refused is reported where it is wrong, not as missing

@@ -15,7 +15,7 @@ from mis.interpreter.frontend import plugins
 from mis.stdlib import catalog
 from mis.interpreter.frontend.model.base import Altitude, Dim, Flag, MisModel, Ref
 from mis.interpreter.frontend.model.kinds import event_kind, written
-from mis.interpreter.frontend.model.targeting import Control, Cost, Goal
+from mis.interpreter.frontend.model.targeting import Achieve, Control, Cost, Goal
 from mis.interpreter.frontend.model.types import (
     C3,
     GM,
@@ -610,7 +610,7 @@ class TargetingEvent(EventBase):
     vary: list[Control] = Field(default_factory=list, description="A control of a general targeting block: "
                                 "`vary tli.dv.x guess 3.1 km/s perturb 1 m/s bounds [2.5, 3.5] km/s` (a ΔV "
                                 "component, `EVENT.at`, `EVENT.duration`, `EVENT.state.ELEMENT`).")
-    achieve: list[Goal] = Field(default_factory=list, description="A goal: `achieve apoapsis(Earth) at tli == "
+    achieve: list[Achieve] = Field(default_factory=list, description="A goal: `achieve apoapsis(Earth) at tli == "
                                 "42164 km tol 1 km` (a quantity about a body just after an event, or "
                                 "`flight_time(EVENT)`).")
     constraint: list[Goal] = Field(default_factory=list, description="A constraint of `minimize`: "
@@ -651,9 +651,6 @@ class TargetingEvent(EventBase):
                              "EVENT == VALUE tol TOL`")
         if optimizer and self.achieve:
             raise ValueError("with `minimize`, goals are constraints: write `constraint ... == VALUE tol TOL`")
-        for g in self.achieve:
-            if g.op != "==" or g.tol is None:
-                raise ValueError(f"`achieve {g.label}` needs `== VALUE tol TOL`")
         for g in self.constraint:
             if g.op == "==" and g.tol is None:
                 raise ValueError(f"the equality constraint {g.label} needs a tol")

@@ -119,6 +119,17 @@ class Goal(MisModel):
         return f"{self.quantity}({arg}) at {self.event}"
 
 
+class Achieve(Goal):
+    """`achieve QUANTITY(BODY) at EVENT == VALUE tol TOL`: a goal of differential correction."""
+
+    @model_validator(mode="after")
+    def _equality(self) -> Achieve:
+        if self.op != "==" or self.tol is None:
+            raise ValueError(f"`achieve {self.label}` needs `== VALUE tol TOL` (a constraint of `minimize` may "
+                             "be an inequality)")
+        return self
+
+
 class Cost(MisModel):
     """`minimize total_dv`, `minimize fuel`, or `minimize QUANTITY(BODY) at EVENT`."""
 

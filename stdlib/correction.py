@@ -4,7 +4,8 @@ function that flies the mission: u (the controls, mis units) -> the goal values.
 `differential_correction` is damped Newton: the Jacobian by finite differences (central,
 J_i = (g(u + h_i e_i) - g(u - h_i e_i)) / 2h_i, or forward), each control's perturbation h_i
 from the file; the step solves J Δu = -(g - g*) in the least-squares, minimum-norm sense on the
-controls scaled by h (so that a ΔV in km/s and an epoch in s are comparable), and a backtracking
+controls scaled by h (so that a ΔV in km/s and an epoch in s are comparable), shortened along its
+direction so that no control moves more than its largest step (GMAT's MaxStep), and a backtracking
 line search halves it until the scaled residual's norm decreases (Armijo, c = 1e-4) inside the
 bounds. This is the classic differential corrector of trajectory design (Betts, "Practical
 Methods for Optimal Control", 2nd ed., §1.11 and §1.5 on line searches; STEAP NOMNAL's Newton
@@ -121,8 +122,9 @@ def _bounds(n: int, lower: Any, upper: Any) -> tuple[np.ndarray, np.ndarray]:
 
 def differential_correction(f: Callable[[np.ndarray], np.ndarray], u0: Any, target: Any, tol: Any, perturb: Any,
                             lower: Any = None, upper: Any = None, *, central: bool = True,
-                            max_iterations: int = 20) -> CorrectionResult:
-    """Damped Newton on g(u) = target within tol (module docstring)."""
+                            max_iterations: int = 20, max_step: Any = None) -> CorrectionResult:
+    """Damped Newton on g(u) = target within tol (module docstring); `max_step`: each control's largest
+    change in one step (None: unlimited), a longer step shortened along its direction."""
     g = _Counted(f)
     u = np.asarray(u0, dtype=float)
     want, tol, h = (np.asarray(a, dtype=float) for a in (target, tol, perturb))
@@ -147,6 +149,9 @@ def differential_correction(f: Callable[[np.ndarray], np.ndarray], u0: Any, targ
             return CorrectionResult(False, u, values, k, g.count, history, f"a perturbed flight failed: {e}")
         scaled = jac * h[None, :]
         step = h * np.linalg.lstsq(scaled, -r, rcond=None)[0]
+        if max_step is not None:
+            limit = np.array([np.inf if m is None else m for m in max_step], dtype=float)
+            step = step / max(1.0, float(np.max(np.abs(step) / limit)))
         accepted = _line_search(g, u, step, r, want, tol, lo, hi)
         if accepted is None:
             return CorrectionResult(False, u, values, k, g.count, history,

@@ -354,7 +354,7 @@ def _control(args: Sequence[st.Arg], block: st.Block | None, spans: dict, path: 
         raise _Bad(f"'{'.'.join(first.parts)}' is not a control: vary {CONTROL_PATHS}", first.span)
     spans[path + ("event",)] = spans[path + ("path",)] = first.span
     out: dict[str, Any] = {"event": event, "path": list(rest)}
-    for word, v in _words(args[1:], block, ("guess", "perturb", "bounds"), "vary").items():
+    for word, v in _words(args[1:], block, ("guess", "perturb", "max_step", "bounds"), "vary").items():
         spans[path + (word,)] = _span(v)
         if word == "bounds":
             if dim == "ratio" and not isinstance(v, st.Quantity):

@@ -129,7 +129,10 @@ class Flight:
             return et - self.after[since][0]
         env = self.ctx.env
         b = dataclasses.replace(BODIES[body], gm=env.gm(body), radius=env.radius(body))
-        return quantities.value(quantity, self.ctx.shift(x, et, self.center, body), b, et)
+        try:
+            return quantities.value(quantity, self.ctx.shift(x, et, self.center, body), b, et)
+        except (ValueError, ArithmeticError) as e:  # a B-plane of an ellipse, say
+            raise correction.EvaluationError(f"{quantity}({body}) at {event}: {e}") from None
 
     def cost(self, c: Cost) -> float:
         if c.quantity == "total_dv":
@@ -206,7 +209,7 @@ def solve(s: Scenario, e: TargetingEvent) -> tuple[Scenario, dict[str, Any]]:
         goals = list(e.achieve)
         res = correction.differential_correction(
             lambda u: _values(flown(u), goals), u0, [g.value for g in goals], [g.tol for g in goals], h, lower, upper,
-            central=e.jacobian == "central", max_iterations=e.max_iterations)
+            central=e.jacobian == "central", max_iterations=e.max_iterations, max_step=[c.max_step for c in e.vary])
     else:
         goals = list(e.constraint)
         problem = correction.Problem(

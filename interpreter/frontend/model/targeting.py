@@ -62,15 +62,17 @@ def goal_dimension(quantity: str) -> str | None:
 
 
 class Control(MisModel):
-    """`vary EVENT.PATH guess V perturb P bounds [LO, HI]`: a value the targeter changes. The guess
-    defaults to the value written in the file, the perturbation (the finite-difference step) to
-    1e-6 of the guess's scale, the bounds to none."""
+    """`vary EVENT.PATH guess V perturb P max_step S bounds [LO, HI]`: a value the targeter changes.
+    The guess defaults to the value written in the file, the perturbation (the finite-difference
+    step) to 1e-6 of the guess's scale, the largest step and the bounds to none."""
 
     event: EventName = Field(description="The event whose value is varied.")
     path: tuple[str, ...] = Field(min_length=1, description="The statement keys after the event: "
                                   "`[\"dv\", \"x\"]`, `[\"at\"]`, `[\"duration\"]`, `[\"state\", \"a\"]`.")
     guess: float | None = Field(None, description="The initial guess (default: the value in the file).")
     perturb: float | None = Field(None, gt=0, description="The finite-difference step of the Jacobian.")
+    max_step: float | None = Field(None, gt=0, description="The largest change of one Newton step (GMAT's "
+                                   "MaxStep); a longer step is shortened, keeping its direction.")
     lower: float | None = Field(None, description="Lower bound.")
     upper: float | None = Field(None, description="Upper bound.")
 

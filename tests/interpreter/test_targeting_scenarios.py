@@ -15,7 +15,7 @@ import skyfield_data
 from jplephem.spk import SPK
 from scipy.integrate import solve_ivp
 
-from mis.stdlib.timescales import to_et
+from mis.stdlib import bplane, frames
 from tests.interpreter.scenario_runs import Capture, checked_scenario
 from mis.interpreter.run.execute import run
 
@@ -24,7 +24,8 @@ pytestmark = pytest.mark.slow  # each solves a targeting problem, then integrate
 ROOT = Path(__file__).resolve().parents[2]
 KERNEL = Path(os.path.dirname(skyfield_data.__file__)) / "data" / "de421.bsp"
 # GM (km^3/s^2) of DE421 (Folkner et al. 2008, IPN PR 42-178, table 8), typed here independently
-GM = {"Sun": 132712440040.944, "Earth": 398600.436233, "Moon": 4902.800076, "Mars": 42828.3}
+GM = {"Sun": 132712440040.944, "Earth": 398600.436233, "Moon": 4902.800076, "Mars": 42828.375214,
+      "Venus": 324858.592, "Jupiter": 126712764.8}
 MOON_RADIUS = 1737.4
 
 
@@ -40,7 +41,8 @@ class Ephemeris:
 
     def _ssb(self, body: str, et: float) -> np.ndarray:
         jd = 2451545.0 + et / 86400.0
-        chain = {"Sun": [(0, 10)], "Earth": [(0, 3), (3, 399)], "Moon": [(0, 3), (3, 301)], "Mars": [(0, 4)]}[body]
+        chain = {"Sun": [(0, 10)], "Earth": [(0, 3), (3, 399)], "Moon": [(0, 3), (3, 301)], "Mars": [(0, 4), (4, 499)],
+                 "Venus": [(0, 2), (2, 299)], "Jupiter": [(0, 5)]}[body]
         return sum(self.spk[a, b].compute(jd) for a, b in chain)
 
     def rel(self, body: str, center: str, et: float) -> np.ndarray:
@@ -92,9 +94,37 @@ def _check_perilune(eph, result, tli, loi, x0):
     sol = _fly(eph, "Earth", ["Moon", "Sun"], tli["et"], x0, tli["et"] + 8 * 86400.0, [perilune])
     t_p = sol.t_events[0][0]
     r_p = np.linalg.norm(sol.y_events[0][0][:3] - eph.rel("Moon", "Earth", t_p))
-    assert r_p - MOON_RADIUS == pytest.approx(100.0, abs=0.5)  # the goal was 100 km, tol 0.1 km
+    assert r_p - MOON_RADIUS == pytest.approx(100.0, abs=0.1)  # the goal's tol; mis and the re-flight: 100.046 km
     assert t_p == pytest.approx(loi["et"], abs=5.0)
     # the lunar orbit after the insertion: circular at 100 km (sma goal), a day later still near it
     final = result.final["elements"]
     assert final["rp_km"] - MOON_RADIUS > 90 and final["ra_km"] - MOON_RADIUS < 110
     assert final["i_deg"] == pytest.approx(90.0, abs=0.1)
+
+
+def test_mars_bplane_reflown_independently_meets_its_b_plane():
+    rec = Capture()
+    result = run(checked_scenario((ROOT / "scenarios/targeting/mars_bplane.mis").read_text()), "nominal", None, [rec])
+    assert result.status == "ok", result.failure
+    block = next(e for e in result.events if e["name"] == "aim")["targeting"]
+    assert block["converged"]
+    tcm = next(e for e in result.events if e["name"] == "tcm1")
+    x0 = _state_after(rec, "probe", tcm["et"])  # Sun-centred (the mission's output centre)
+    eph = Ephemeris()
+    try:
+        def closest(t, x):
+            m = eph.rel("Mars", "Sun", t)
+            dm = (eph.rel("Mars", "Sun", t + 1.0) - eph.rel("Mars", "Sun", t - 1.0)) / 2.0
+            return float((x[:3] - m) @ (x[3:] - dm)) if np.linalg.norm(x[:3] - m) < 1e6 else -1.0
+
+        closest.direction, closest.terminal = 1.0, True
+        sol = _fly(eph, "Sun", ["Venus", "Earth", "Mars", "Jupiter"], tcm["et"], x0, tcm["et"] + 300 * 86400.0,
+                   [closest])
+        t_p, x_p = sol.t_events[0][0], sol.y_events[0][0]
+        m = eph.rel("Mars", "Sun", t_p)
+        dm = (eph.rel("Mars", "Sun", t_p + 1.0) - eph.rel("Mars", "Sun", t_p - 1.0)) / 2.0
+    finally:
+        eph.close()
+    b = bplane.bplane(np.concatenate((x_p[:3] - m, x_p[3:] - dm)), GM["Mars"], frames.pole("Mars", t_p))
+    assert b.b_dot_t == pytest.approx(8000.0, abs=3.0)  # mis: 8000.34; re-flown: 7999.03
+    assert b.b_dot_r == pytest.approx(3000.0, abs=3.0)  # mis: 2999.89; re-flown: 2999.48

@@ -10,6 +10,7 @@ from dataclasses import dataclass
 from mis.grammar.format import Tok
 from mis.interpreter.frontend.lower import _field_by_key
 from mis.interpreter.frontend.model.scenario import NoPlugin
+from mis.interpreter.frontend.model.targeting import COSTS, TIME_QUANTITIES, Control, Cost, Goal
 from mis.interpreter.frontend.model.types import GEOMETRIC_EVENTS
 from mis.grammar.syntax import parse
 from mis.interpreter.frontend.units import units_for
@@ -40,7 +41,7 @@ from mis.lsp.model_info import (
     item_class,
     key_info,
 )
-from mis.stdlib import catalog
+from mis.stdlib import catalog, quantities
 from mis.stdlib.bodies import BODIES, BODY_NAMES
 
 
@@ -184,6 +185,10 @@ class _Completer:
             return []
         args = split_args(self.ctx.tokens[1:])
         arg, index, fresh = self.position(args)
+        mexp = model_expected(ki)
+        target = next((m for m in (mexp.models if mexp else ()) if m in (Control, Cost) or issubclass(m, Goal)), None)
+        if target is not None:
+            return self.targeting(target, arg, index, fresh)
         exp = self.expected_at(ki, args, arg, index)
         out = self.value(arg, exp) if arg is not None else self.start(exp)
         if fresh or arg is None:
@@ -215,6 +220,30 @@ class _Completer:
             name = sub.positional[index] if index < len(sub.positional) else None
             return expected(sub, name) if name else ANY
         return ki.expected if index == 0 else ANY
+
+    def targeting(self, model: type, arg: Arg | None, index: int, fresh: bool) -> list[Completion]:
+        """`vary EVENT.PATH guess .. perturb .. max_step .. bounds ..`, `achieve QUANTITY(BODY) at EVENT ==
+        VALUE tol TOL`, `minimize total_dv` (interpreter/frontend/model/targeting.py)."""
+        toks = arg.tokens if arg is not None else []
+        opened = _open_bracket(toks) if toks else None
+        if opened is not None and opened[1].text == "(":
+            callee = toks[opened[0] - 1].text if opened[0] > 0 else ""
+            return self.names("event" if callee in TIME_QUANTITIES else "body")
+        if arg is not None and arg.keyword == "at" and (not toks or (len(toks) == 1 and not fresh)):
+            return self.names("event")
+        if arg is not None and not fresh and toks and toks[-1].kind == "number":
+            return []  # a unit follows: the lowering checks its dimension
+        if index == 0 and (arg is None or (arg.keyword is None and len(toks) <= 1)):
+            if model is Control:
+                return self.names("event")
+            names = [*quantities.names(), *TIME_QUANTITIES] + ([*COSTS] if model is Cost else [])
+            return [Completion(n, "function" if n not in COSTS else "value", "quantity",
+                               insert_text=n if n in COSTS else f"{n}(") for n in names]
+        if model is Control:
+            return [Completion(w, "keyword", "vary") for w in ("guess", "perturb", "max_step", "bounds")]
+        if model is Cost:
+            return self.keywords({"at"})
+        return [*self.keywords({"at"}), Completion("tol", "keyword", "the goal's tolerance")]
 
     def applicable_keywords(self, ki: KeyInfo, args: list[Arg]) -> set[str]:
         mexp = model_expected(ki)

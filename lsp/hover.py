@@ -10,10 +10,12 @@ from mis.grammar.diagnostics import Span
 from mis.interpreter.frontend.expressions import as_value, lets_of
 from mis.interpreter.frontend.lower import _Bad, time_spec
 from mis.interpreter.frontend.units import DIMENSIONS, UnitError, convert, dimension_name, mis_unit, parse_unit
+from mis.interpreter.frontend.model.targeting import COSTS, TIME_QUANTITIES
 from mis.lsp.analysis import Analysis
 from mis.lsp.docs import class_doc, item_doc, key_doc, plugin_doc
 from mis.lsp.index import Fact, Symbol
 from mis.lsp.model_info import Expected, choices_of, describe_expected, plugin_of
+from mis.stdlib import quantities
 from mis.stdlib.bodies import BODIES, soi_radius
 from mis.stdlib.timescales import EpochError, et_to_iso, to_et
 
@@ -94,6 +96,8 @@ def _describe(a: Analysis, f: Fact) -> str:
         return "**T0**, the mission epoch" + (f": {_iso(t0)}" if t0 is not None else "")
     if w == "epoch":
         return _epoch(f.node)
+    if w == "target_quantity":
+        return _target_quantity(f.node.name)
     if w == "call":
         name = f.node.name
         if name in GEOMETRIC_DOCS:
@@ -103,6 +107,19 @@ def _describe(a: Analysis, f: Fact) -> str:
             )
         return CALL_DOCS.get(name, "")
     return ""  # keywords: their meaning is in the item's or key's hover
+
+
+def _target_quantity(name: str) -> str:
+    """A quantity of a targeting goal or cost (stdlib/quantities.py, model/targeting.py)."""
+    q = quantities.QUANTITIES.get(name)
+    if q is not None:
+        return f"**`{name}(BODY)`**: {q.doc} ({q.dimension.replace('_', ' ')}; stdlib/quantities.py)"
+    if name in TIME_QUANTITIES:
+        return f"**`{name}(EVENT)`**: {TIME_QUANTITIES[name]} (duration)"
+    if name in COSTS:
+        dim, doc = COSTS[name]
+        return f"**`{name}`**: {doc} ({dim})"
+    return ""
 
 
 def _let(a: Analysis, item: st.Item) -> str:

@@ -21,6 +21,7 @@ from mis.grammar.diagnostics import Span
 from mis.interpreter.frontend.lower import _field_by_key
 from mis.interpreter.frontend.model.base import MisModel
 from mis.interpreter.frontend.model.scenario import Engine, Motor, Probe
+from mis.interpreter.frontend.model.targeting import TIME_QUANTITIES, Control, Cost, Goal
 from mis.interpreter.frontend.model.types import GEOMETRIC_EVENTS
 from mis.lsp.model_info import (
     Expected,
@@ -325,7 +326,36 @@ class _Walker:
             self._untyped(s)
             return
         self.index.classes.append((s.span, sub))
+        if sub in (Control, Cost) or issubclass(sub, Goal):
+            self._targeting(s)
+            return
         self._model_args(sub, list(s.args), s.block, skip_first=skip)
+
+    def _targeting(self, s: st.Statement) -> None:
+        """`vary tli.dv.x guess ...`, `achieve apoapsis(Earth) at tli == ...`, `minimize ... at loi`
+        (interpreter/frontend/model/targeting.py): the events and bodies they name, the quantity."""
+        for a in s.args:
+            v = a.value if isinstance(a, st.KeywordArg) else a
+            if isinstance(a, st.KeywordArg):
+                self.fact(a.keyword_span, "keyword")
+            if isinstance(v, st.Compare) and isinstance(v.left, st.Name):
+                self.symbol("event", v.left.name, v.left.span, False)
+                self.value(v.right, Expected("any"))
+            elif isinstance(v, st.Attr):  # tli.dv.x: the event is its first part
+                n = len(v.obj)
+                self.symbol("event", v.obj, Span(v.span.line, v.span.column, v.span.line, v.span.column + n,
+                                                 v.span.start, v.span.start + n), False)
+            elif isinstance(v, st.Call):
+                self.fact(v.name_span, "target_quantity", v)
+                ref = "event" if v.name in TIME_QUANTITIES else "body"
+                for x in v.args:
+                    self.value(x, Expected("ref", ref=ref))
+            elif isinstance(v, st.Name) and isinstance(a, st.KeywordArg):
+                self.symbol("event", v.name, v.span, False)
+            elif isinstance(v, st.Name) and a is s.args[0]:
+                self.fact(v.span, "target_quantity", v)
+            else:
+                self.value(v, Expected("any"))
 
     def _model_args(
         self, sub: type[MisModel], args: list[st.Arg], block: st.Block | None, skip_first: bool

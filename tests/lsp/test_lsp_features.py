@@ -285,3 +285,35 @@ def test_a_missing_mission_header_can_be_added():
     assert fixed.startswith("# comment\nmission ") and not any(
         "'mission'" in d.message for d in analyse(fixed).diagnostics
     )
+
+
+
+def _hohmann_text() -> str:
+    from pathlib import Path
+
+    return (Path(__file__).resolve().parents[2] / "scenarios/targeting/hohmann_geo.mis").read_text()
+
+
+def test_targeting_blocks_complete_their_keys_words_quantities_and_names():
+    text = _hohmann_text()
+    i = text.index("  vary raise")
+    at = lambda line: labels(text[:i] + line + "\n" + text[i:])  # noqa: E731
+    assert {"vary", "achieve", "constraint", "minimize", "jacobian"} <= set(at("  |"))
+    assert at("  vary |")[:3] == ["leo", "raise", "circularize"]
+    assert at("  vary raise.dv.v |") == ["guess", "perturb", "max_step", "bounds"]
+    assert {"apoapsis", "inclination", "b_dot_t", "flight_time"} <= set(at("  achieve |"))
+    assert "total_dv" in at("  minimize |") and "total_dv" not in at("  achieve |")
+    assert "Earth" in at("  achieve apoapsis(|") and "leo" in at("  achieve flight_time(|")
+    assert "raise" in at("  achieve apoapsis(Earth) at |")
+    assert "tol" in at("  achieve apoapsis(Earth) at raise == 1 km |")
+
+
+def test_targeting_blocks_hover_their_quantities_and_events():
+    text = _hohmann_text()
+    a = analyse(text)
+    q = hover(a, text.index("apoapsis(Earth) at raise") + 2)
+    assert "osculating apoapsis radius" in q.markdown and "geometric event" not in q.markdown
+    e = hover(a, text.index("raise.dv.v") + 1)
+    assert "event `raise`" in e.markdown
+    assert "event `circularize`" in hover(a, text.index("at circularize ==") + 4).markdown
+    assert "A goal" in hover(a, text.index("achieve") + 1).markdown

@@ -134,6 +134,10 @@ def run_montecarlo(s: Scenario, out: Path, *, samples: int, seed: int, workers: 
     from mis.interpreter.montecarlo import statistics
     from mis.interpreter.montecarlo.sample import montecarlo
 
+    if any(e.kind == "targeting" and e.general for e in s.events):  # solved once, on the nominal: each
+        from mis.interpreter.run.general_targeting import solve_all  # sample's run then starts converged
+
+        s = solve_all(s)[0]
     out.mkdir(parents=True, exist_ok=True)
     # the folder says "running" once the job is accepted (a refused --resume leaves the last run as it was)
     mc = montecarlo(s, seed, samples, out, workers=workers, scheduler=scheduler, resume=resume,

@@ -89,6 +89,11 @@ def test_a_goal_out_of_reach_is_a_reported_failure_with_the_last_residuals(tmp_p
     assert not block["converged"] and block["reason"] and block["history"]
     assert block["goals"][0]["residual"] < -1000  # the apoapsis stays far below GEO
     assert block["controls"][0]["value"] == pytest.approx(2.35)  # held at its bound
+    from mcap.reader import make_reader
+
+    with open(tmp_path / "run.mcap", "rb") as f:  # the block's record is in the MCAP's /event too
+        events = [json.loads(m.data) for _, _, m in make_reader(f).iter_messages(topics=["/event"])]
+    assert next(e for e in events if e["name"] == "to_geo")["targeting"]["history"] == block["history"]
 
 
 def _errors(text: str) -> list[tuple[int, int, str]]:

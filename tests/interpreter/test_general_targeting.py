@@ -130,3 +130,36 @@ def test_a_block_needs_goals_and_a_method_that_fits():
     assert any("needs method slsqp" in e[2] for e in _errors(HOHMANN.replace("  vary raise", "  minimize total_dv\n  vary raise", 1)))
     timed = HOHMANN.replace("targeting to_geo {", "targeting to_geo at T0 {")
     assert any("it has no time" in e[2] for e in _errors(timed))
+
+
+FINITE = """mission "finite burn duration" {
+  epoch 2026-03-01T00:00:00 UTC
+  propagator nbody { bodies [Earth] }
+}
+spacecraft sat { mass 1000 kg; engine main { isp 300 s; thrust 500 N } }
+initial leo at T0 {
+  state keplerian ICRF Earth { a 6678 km; e 0; i 0 deg; raan 0 deg; argp 0 deg; nu 0 deg }
+}
+maneuver burn at T0 + 10 min { frame VNC; dv [1, 0, 0] m/s; model finite; engine main; duration 100 s }
+terminate after burn + 10 min
+targeting shape {
+  vary burn.duration perturb 0.01 s bounds [1 s, 2000 s]
+  achieve apoapsis(Earth) at burn == 7000 km tol 0.01 km
+}
+"""
+
+
+def test_a_finite_burns_duration_is_a_control():
+    """The burn that raises the apoapsis to 7000 km lasts a little longer than the rocket equation
+    gives for the impulsive ΔV of the same apoapsis (its gravity loss), and its reported ΔV is the
+    rocket equation's for the fuel it burnt."""
+    result = run_text(FINITE)
+    burn = _event(result, "burn")
+    assert _event(result, "shape")["targeting"]["converged"]
+    r2 = 7000.0
+    dv_imp = math.sqrt(MU / R1) * (math.sqrt(2 * r2 / (R1 + r2)) - 1)  # 90.41 m/s
+    ve = 300 * 9.80665e-3
+    t_imp = 1000.0 / (0.5 / ve) * (1 - math.exp(-dv_imp / ve))  # 178.09 s at 500 N
+    assert burn["burn_s"] > t_imp and burn["burn_s"] == pytest.approx(t_imp, rel=0.01)
+    assert burn["dv_m_s"] * 1e-3 == pytest.approx(ve * math.log(1000.0 / (1000.0 - burn["fuel_kg"])), rel=1e-9)
+    assert result.final["elements"]["ra_km"] == pytest.approx(r2, abs=0.05)

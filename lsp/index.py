@@ -327,11 +327,11 @@ class _Walker:
             return
         self.index.classes.append((s.span, sub))
         if sub in (Control, Cost) or issubclass(sub, Goal):
-            self._targeting(s)
+            self._targeting(s, sub)
             return
         self._model_args(sub, list(s.args), s.block, skip_first=skip)
 
-    def _targeting(self, s: st.Statement) -> None:
+    def _targeting(self, s: st.Statement, sub: type[MisModel]) -> None:
         """`vary tli.dv.x guess ...`, `achieve apoapsis(Earth) at tli == ...`, `minimize ... at loi`
         (interpreter/frontend/model/targeting.py): the events and bodies they name, the quantity."""
         for a in s.args:
@@ -354,6 +354,9 @@ class _Walker:
                 self.symbol("event", v.name, v.span, False)
             elif isinstance(v, st.Name) and a is s.args[0]:
                 self.fact(v.span, "target_quantity", v)
+            elif isinstance(v, st.Name) and v.name in ("guess", "perturb", "max_step", "bounds", "tol"):
+                field_ = {"bounds": "lower"}.get(v.name, v.name)
+                self.fact(v.span, "key", s, cls=sub, key=KeyInfo(v.name, sub, field_))
             else:
                 self.value(v, Expected("any"))
 

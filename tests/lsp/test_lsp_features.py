@@ -317,3 +317,5 @@ def test_targeting_blocks_hover_their_quantities_and_events():
     assert "event `raise`" in e.markdown
     assert "event `circularize`" in hover(a, text.index("at circularize ==") + 4).markdown
     assert "A goal" in hover(a, text.index("achieve") + 1).markdown
+    assert "finite-difference step" in hover(a, text.index("perturb 1 m/s") + 1).markdown
+    assert "bounds [LO, HI]" in hover(a, text.index("bounds [1, 4]") + 1).markdown

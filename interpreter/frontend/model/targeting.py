@@ -73,8 +73,8 @@ class Control(MisModel):
     perturb: float | None = Field(None, gt=0, description="The finite-difference step of the Jacobian.")
     max_step: float | None = Field(None, gt=0, description="The largest change of one Newton step (GMAT's "
                                    "MaxStep); a longer step is shortened, keeping its direction.")
-    lower: float | None = Field(None, description="Lower bound.")
-    upper: float | None = Field(None, description="Upper bound.")
+    lower: float | None = Field(None, description="The lower bound: `bounds [LO, HI]` (mis units).")
+    upper: float | None = Field(None, description="The upper bound: `bounds [LO, HI]` (mis units).")
 
     @model_validator(mode="after")
     def _consistent(self) -> Control:

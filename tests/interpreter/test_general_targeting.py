@@ -163,3 +163,14 @@ def test_a_finite_burns_duration_is_a_control():
     assert burn["burn_s"] > t_imp and burn["burn_s"] == pytest.approx(t_imp, rel=0.01)
     assert burn["dv_m_s"] * 1e-3 == pytest.approx(ve * math.log(1000.0 / (1000.0 - burn["fuel_kg"])), rel=1e-9)
     assert result.final["elements"]["ra_km"] == pytest.approx(r2, abs=0.05)
+
+
+def test_a_geometric_time_a_repeated_control_and_a_goal_after_the_end():
+    geometric = HOHMANN.replace("maneuver circularize at raise + 5 h", "maneuver circularize at apoapsis(Earth)")
+    assert any("is a geometric event" in e[2] for e in _errors(geometric))
+    twice = HOHMANN.replace("  vary circularize.at", "  vary raise.dv.v perturb 1 m/s\n  vary circularize.at")
+    assert any("'raise.dv.v' is varied twice" in e[2] for e in _errors(twice))
+    # a goal at an event the run never reaches is a reported failure of the flight, not a crash
+    late = HOHMANN.replace("terminate after circularize + 1 d", "terminate after raise + 1 h")
+    result = run(checked_scenario(late), "nominal", None)
+    assert result.status == "failed" and "the run ended before circularize" in result.failure["message"]

@@ -182,8 +182,8 @@ def _needed(e: TargetingEvent) -> set[str]:
     return out
 
 
-def _scales(s: Scenario, e: TargetingEvent, u0: np.ndarray) -> np.ndarray:
-    """Each control's perturbation: as written, else 1e-6 of its scale (at least 1e-3 of its unit)."""
+def _scales(e: TargetingEvent, u0: np.ndarray) -> np.ndarray:
+    """Each control's perturbation: as written, else 1e-6 of its guess (at least 1e-6 mis units)."""
     return np.array([c.perturb if c.perturb is not None else max(1e-6 * abs(u), 1e-6) for c, u in zip(e.vary, u0)])
 
 
@@ -195,7 +195,7 @@ def solve(s: Scenario, e: TargetingEvent) -> tuple[Scenario, dict[str, Any]]:
     """One block solved on `s`: the scenario with its solution (or `s` when it did not converge)
     and the block's record."""
     u0 = np.array([c.guess if c.guess is not None else get_value(s, c) for c in e.vary])
-    h = _scales(s, e, u0)
+    h = _scales(e, u0)
     lower, upper = [c.lower for c in e.vary], [c.upper for c in e.vary]
     wanted = _needed(e)
 

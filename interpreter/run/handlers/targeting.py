@@ -2,7 +2,11 @@
 point that meets target conditions at a body, by the targeter of stdlib/targeting.py on the
 target functions of stdlib/targets.py (TAROPT stop rules, outer targeting when the SOI is
 missed). Non-convergence is a reported result: the run fails there, unless the event is
-compute-only (STEAP KWIT)."""
+compute-only (STEAP KWIT).
+
+A general targeting block (`vary`/`achieve`/`minimize`) is solved before the run
+(interpreter/run/general_targeting.py); its handler reports the record, and fails the run with the
+last residuals when it did not converge."""
 
 from __future__ import annotations
 

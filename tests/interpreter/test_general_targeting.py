@@ -174,3 +174,15 @@ def test_a_geometric_time_a_repeated_control_and_a_goal_after_the_end():
     late = HOHMANN.replace("terminate after circularize + 1 d", "terminate after raise + 1 h")
     result = run(checked_scenario(late), "nominal", None)
     assert result.status == "failed" and "the run ended before circularize" in result.failure["message"]
+
+
+def test_mis_run_exits_3_when_a_block_does_not_converge(tmp_path):
+    from typer.testing import CliRunner
+
+    from mis.interpreter.cli import app
+
+    path = tmp_path / "unreachable.mis"
+    path.write_text(HOHMANN.replace("bounds [1, 4] km/s", "bounds [1, 2.35] km/s"))
+    got = CliRunner().invoke(app, ["run", str(path), "--out", str(tmp_path / "out")])
+    assert got.exit_code == 3, got.output
+    assert "targeting 'to_geo' did not converge" in got.output and "last residuals" in got.output

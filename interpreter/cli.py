@@ -40,6 +40,7 @@ class Mode(str, Enum):
     simulate = "simulate"
     montecarlo = "montecarlo"
     consistency = "consistency"
+    scan = "scan"
 
 
 class Format(str, Enum):
@@ -135,6 +136,8 @@ def run(
     force_workers: Annotated[bool, typer.Option(
         "--force-workers", help="montecarlo: start more workers than this machine has cores.")] = False,
     set_: SetOption = None,
+    scan: Annotated[str | None, typer.Option("--scan", metavar="NAME", help="Run the scan NAME of the file "
+                                             "(--mode scan: its first); writes OUT/scan.csv too.")] = None,
 ) -> None:
     """Run a scenario; write OUT/run.mcap and OUT/summary.json."""
     from mis.interpreter.frontend.session import check_file
@@ -153,6 +156,9 @@ def run(
         raise typer.Exit(EXIT_INPUT)
     scenario = checked.loaded.scenario
     run_mode = mode.value if mode is not None else scenario.mission.mode
+    if run_mode == "scan" or scan is not None:
+        chosen = _chosen_scan(checked, scan, allow_read or (), set_ or ())
+        run_mode = scenario.mission.mode  # each point runs as `mis run FILE --set ...` does
 
     from mis.interpreter.run.runner import skip_warnings, unsupported
 
@@ -168,7 +174,11 @@ def run(
 
     mc_block = scenario.montecarlo
     seed = seed if seed is not None else (mc_block.seed if mc_block else 0)
-    if run_mode == "consistency":
+    if scan is not None or (mode is not None and mode.value == "scan"):
+        result = _scan_run(chosen, checked, out_dir, run_mode, seed, workers, scheduler, resume, force_workers,
+                           set_ or (), allow_read or ())
+        run_mode = "scan"
+    elif run_mode == "consistency":
         result = _montecarlo(scenario, out_dir, samples if samples is not None else CONSISTENCY_SAMPLES, seed,
                              workers if workers is not None else (mc_block.workers if mc_block else None),
                              scheduler, resume, consistency=True)
@@ -181,6 +191,55 @@ def run(
             result = execute(scenario, run_mode, out_dir, [progress], seed=seed)
     _products(out_dir, plots, oem, scenario, run_mode)  # of a failed run too: they show where it failed
     _report(result, scenario.mission.title, run_mode, file, out_dir)
+
+
+def _chosen_scan(checked, name: str | None, allow, sets):
+    """The scan NAME of the checked file (the first with --mode scan), its values checked (exit 1
+    with the diagnostics if one is bad)."""
+    from mis.interpreter.frontend.session import file_scans, scan_values
+
+    found = file_scans(checked)
+    path = checked.source.path
+    if not found:
+        _err(f"{path}: error: the file has no scan (scan NAME {{ vary PATH from A to B step S; output ... }})")
+        raise typer.Exit(EXIT_INPUT)
+    chosen = found[0] if name is None else next((s for s in found if s.name == name), None)
+    if chosen is None:
+        _err(f"{path}: error: no scan '{name}' in the file; its scans: {', '.join(s.name for s in found)}")
+        raise typer.Exit(EXIT_INPUT)
+    if checked.loaded.scenario.mission.mode not in ("nominal", "covariance", "simulate"):
+        _err(f"{path}: error: a scan runs each point in the mission's mode, which is nominal, covariance or "
+             f"simulate, not {checked.loaded.scenario.mission.mode}")
+        raise typer.Exit(EXIT_INPUT)
+    bad = scan_values(checked, allow, sets, only=chosen.name)
+    if bad:
+        _err(render_all(bad, checked.source))
+        raise typer.Exit(EXIT_INPUT)
+    return chosen
+
+
+def _scan_run(chosen, checked, out_dir: Path, mode: str, seed: int, workers: int | None, scheduler: str | None,
+              resume: bool, force_workers: bool, sets, allow):
+    """Scan mode: the points through the Monte Carlo executor (interpreter/montecarlo/scan.py)."""
+    from mis.interpreter.montecarlo.executor import MonteCarloError, default_workers
+    from mis.interpreter.montecarlo.scan import job, run_scan
+
+    cores = default_workers()
+    if workers is not None and workers > cores and scheduler is None and not force_workers:
+        _err(f"note: {workers} workers capped at the {cores} core(s) this process may use "
+             f"(--force-workers starts {workers})")
+        workers = cores
+    j = job(chosen, checked.source.text, checked.source.path, mode, seed, list(sets), [str(a) for a in allow])
+    try:
+        result = run_scan(chosen, j, checked.loaded.scenario, out_dir, workers=workers, scheduler=scheduler,
+                          resume=resume)
+    except MonteCarloError as e:
+        _err(f"error: {e}")
+        raise typer.Exit(EXIT_INPUT) from None
+    b = result.scan or {}
+    _err(f"scan {chosen.name}: {b.get('points')} points, {b.get('failed')} failed, "
+         f"{b.get('elapsed_s', 0):.1f} s; wrote {out_dir / 'scan.csv'}")
+    return result
 
 
 def _scenario_file(file: Path | None, example: str | None) -> Path:
@@ -334,7 +393,7 @@ def check(
     set_: SetOption = None,
 ) -> None:
     """Validate scenarios against the language and the model; exit 1 if any has an error."""
-    from mis.interpreter.frontend.session import check_file
+    from mis.interpreter.frontend.session import check_file, scan_values
 
     found, missing = _scenario_files(paths)
     results: list[tuple[str, list[Diagnostic]]] = [(m, [Diagnostic(f"no such file or folder: {m}", code="io")])
@@ -343,6 +402,8 @@ def check(
     checks = {}
     for path in found:
         checked = check_file(path, allow_read or (), set_ or ())
+        if checked.ok:  # every value of every scan, as its own override (scans.check_values)
+            checked.diagnostics.extend(scan_values(checked, allow_read or (), set_ or ()))
         results.append((str(path), checked.diagnostics))
         sources[str(path)] = checked.source
         checks[str(path)] = checked

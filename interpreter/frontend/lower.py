@@ -339,7 +339,7 @@ class Lowering:
         out: dict[str, Any] = {}
         seen_single: dict[str, st.Item] = {}
         names: dict[str, int] = {}
-        for item in self._expanded(doc.items):
+        for item in self._expanded([i for i in doc.items if i.keyword != "scan"]):  # scans: scans.py
             if item.category == "declaration":
                 field, cls, many = DECLARATIONS[item.keyword]
                 if many:

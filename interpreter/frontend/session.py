@@ -15,6 +15,7 @@ from mis.interpreter.frontend.graph import EventGraph, build
 from mis.interpreter.frontend.load import Loaded, load_json, load_text
 from mis.interpreter.frontend.opm_state import resolve
 from mis.interpreter.frontend.overrides import Applied, apply
+from mis.interpreter.frontend.scans import path_problems, scan_items, scans
 
 
 @dataclass
@@ -94,6 +95,10 @@ def finish(source: Source, loaded: Loaded, policy: FilePolicy | None = None) -> 
         # an initial event the file has but that was refused is reported where it is wrong, not as missing
         diags.extend(d for d in graph.diagnostics if not (written and d.code == "no-initial"))
         diags.extend(guards.check(scenario, graph))  # the predicted costs (interpreter/frontend/guards.py)
+        if loaded.document is not None and scan_items(loaded.document):
+            found_scans, scan_diags = scans(loaded.document, source, [e.name for e in scenario.events])
+            diags.extend(scan_diags)
+            diags.extend(d for scan in found_scans for d in path_problems(scan, source))
     diags.sort(key=lambda d: (d.span.line, d.span.column) if d.span else (0, 0))
     return Checked(source, loaded, graph, diags)
 
@@ -128,3 +133,25 @@ def with_overrides(source: Source, specs: list[str], json_form: bool = False,
     checked.diagnostics = [d for d, _ in placed]
     checked.in_overrides = [d for d, in_set in placed if in_set]
     return checked
+
+
+def file_scans(checked: Checked) -> list:
+    """The scans of a checked .mis file (scans.py), read from its own text (not the `--set` edit)."""
+    from mis.grammar.syntax import parse
+    from mis.interpreter.frontend.scans import scans as read_scans
+
+    if checked.loaded.scenario is None or checked.source.path.endswith(".json"):
+        return []
+    found, _ = read_scans(parse(checked.source.text), checked.source,
+                          [e.name for e in checked.loaded.scenario.events])
+    return found
+
+
+def scan_values(checked: Checked, allow: Sequence[str | Path] = (), base: Sequence[str] = (),
+                only: str | None = None) -> list[Diagnostic]:
+    """Every value of every variable of the file's scans (or of the scan `only`) checked as an
+    override after `base` (scans.check_values); positioned at the values in the file."""
+    from mis.interpreter.frontend.scans import check_values
+
+    return [d for scan in file_scans(checked) if only in (None, scan.name)
+            for d in check_values(scan, checked.source, base, allow)]

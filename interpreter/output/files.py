@@ -24,7 +24,7 @@ from typing import IO, Any
 RUNNING = "running"
 SUMMARY = "summary.json"
 # the files a run writes that a new run replaces (samples.duckdb is kept: --resume reads it)
-PRODUCTS = ("run.mcap", "run.oem", "report.html")
+PRODUCTS = ("run.mcap", "run.oem", "report.html", "scan.csv")
 
 
 class AtomicFile:

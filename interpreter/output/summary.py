@@ -49,4 +49,6 @@ class SummaryRecorder(QuietRecorder):
             summary["montecarlo"] = result.montecarlo
         if getattr(result, "consistency", None) is not None:
             summary["consistency"] = result.consistency
+        if getattr(result, "scan", None) is not None:
+            summary["scan"] = result.scan
         files.write_text(self.path, json.dumps(_clean(summary), indent=2) + "\n")  # replaces the "running" marker

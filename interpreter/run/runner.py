@@ -61,6 +61,7 @@ class RunResult:
     montecarlo: dict[str, Any] | None = None  # montecarlo mode: the statistics of the samples
     warnings: list[dict[str, Any]] = field(default_factory=list)  # {"message", "et", "utc"}: results to heed
     consistency: dict[str, Any] | None = None  # consistency mode: covariance mode against the samples
+    scan: dict[str, Any] | None = None  # scan mode: the points of a scan (interpreter/montecarlo/scan.py)
 
 
 def unsupported(s: Scenario, mode: str) -> list[Diagnostic]:

@@ -7,7 +7,8 @@ is. So an override gets exactly the diagnostics of the same edit made in the fil
 fall in the override's text are positioned in it (`--set:N:COL`, N the N-th override), the
 others are mapped back to the file's own lines.
 
-PATH is an event or declaration by name (`mc1`, `loi`), or a declaration by its kind and
+PATH is a `let` by its name (`--set dv_mc=38 m/s` replaces its value), an event or declaration by
+name (`mc1`, `loi`), or a declaration by its kind and
 name (`spacecraft.rae_b`), or an item by its keyword when the file has one of that kind
 (`mission`, `terminate`); then statement keys as written in the file (`target.r_ca`), a
 statement picked by its first argument where several share a key (`engine.midcourse.isp`).
@@ -147,10 +148,14 @@ def _apply_one(out: Applied, index: int, line: str) -> Diagnostic | None:
         return _whole(out, index, message, (hint,), upto=len(line.split("=", 1)[0]))
     if not value:
         return _whole(out, index, f"the override of '{path}' has no value", ("write PATH=VALUE, VALUE in .mis syntax",))
+    value_col = line.index("=") + 1 + (len(line.split("=", 1)[1]) - len(line.split("=", 1)[1].lstrip()))
+    if item.category == "let" and not rest and item.value is not None:  # `let NAME = VALUE`: its value
+        at, end = item.value.span.start, item.value.span.end
+        _splice(out, index, at, end, value, at, value_col)
+        return None
     if not rest:
         return _whole(out, index, f"'{path}' names the item, not one of its fields",
                       (f"name a field: {path}.KEY",), upto=len(line.split("=", 1)[0]))
-    value_col = line.index("=") + 1 + (len(line.split("=", 1)[1]) - len(line.split("=", 1)[1].lstrip()))
     if item.category == "event" and len(rest) == 1 and rest[0] in TIMING_KEYS:
         new = f"{rest[0]} {value}"
         if item.timing is not None:

@@ -12,7 +12,8 @@ Each plot is made when its data exist:
   and the Monte Carlo points (OUT/samples.duckdb);
 - `sigma_<vehicle>`: the 1σ position and velocity knowledge against time (covariance mode);
 - `dv_histogram`: the ΔV of each maneuver over the Monte Carlo samples (OUT/samples.duckdb);
-- `residuals`: measurement residuals with ±3σ bands, per measurement kind.
+- `residuals`: measurement residuals with ±3σ bands, per measurement kind;
+- `scan_*`: a scan's outputs against its variables, and their contour maps (scan_plots.py).
 """
 
 from __future__ import annotations
@@ -429,6 +430,9 @@ def figures(run: Run) -> list[Plot]:
         out.append(dv_histogram_plot(run, dvs))
     if any(run.residuals.values()):
         out.append(residual_plot(run))
+    from mis.interpreter.output.scan_plots import scan_plots
+
+    out.extend(scan_plots(run))
     return out
 
 

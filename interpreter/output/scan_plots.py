@@ -17,7 +17,7 @@ from typing import Any
 
 import numpy as np
 
-from mis.interpreter.output.plots import Plot, _figure, _legend
+from mis.interpreter.output.plots import Plot, _figure
 from mis.interpreter.output.run_data import Run
 
 MAX_PANELS = 4  # panels of a third variable's values shown (its first values)
@@ -110,7 +110,9 @@ def _lines(b: dict[str, Any], o: dict[str, Any], varied: list[int]) -> Plot | No
             ax.set_title(f"{b['variables'][third]['path']} = {_value_label(b['variables'][third], panel)}",
                          fontsize="medium")
         ax.grid(True, linewidth=0.3)
-        _legend(ax, loc="best", title=f"S = {b['variables'][s]['path']}" if s is not None else None)
+    handles = {label: h for ax in axes for h, label in zip(*ax.get_legend_handles_labels(), strict=True)}
+    fig.legend(list(handles.values()), list(handles), loc="outside right upper", fontsize="small",
+               title=f"S = {b['variables'][s]['path']}" if s is not None else None)
     axes[0].set_ylabel(_output_label(o))
     _readable_y(axes[0], [r["outputs"][o["name"]] for r, _ in rows if r["outputs"].get(o["name"]) is not None])
     fig.suptitle(f"scan {b['name']}: {o['name']} against {pv['path']}")
@@ -162,15 +164,16 @@ def _map(b: dict[str, Any], o: dict[str, Any], varied: list[int]) -> Plot | None
         lines = ax.contour(xs, ys, z, levels=levels[::2], colors="k", linewidths=0.5)
         ax.clabel(lines, fontsize="x-small", fmt="%.4g")
         ax.plot(*np.meshgrid(xs, ys), linestyle="none", marker=".", color="w", markersize=3)
+        title = "" if third is None else \
+            f"{b['variables'][third]['path']} = {_value_label(b['variables'][third], panel)}\n"
         if np.isfinite(z).any():
             j, i = np.unravel_index(np.nanargmin(z), z.shape)
-            ax.plot([xs[i]], [ys[j]], marker="*", markersize=16, color="r", markeredgecolor="w", linestyle="none",
-                    label=f"least {z[j, i]:.4g} {o['unit']} at ({xs[i]:g}, {ys[j]:g})".replace("  ", " "))
-            _legend(ax, loc="upper right", framealpha=0.9)
+            ax.plot([xs[i]], [ys[j]], marker="*", markersize=18, color="r", markeredgecolor="w", linestyle="none",
+                    clip_on=False, zorder=5)
+            title += (f"least (red star) {z[j, i]:.4g} {o['unit']}" + ("\n" if third is not None else " ")
+                      + f"at ({xs[i]:g}, {ys[j]:g})").replace("  ", " ")
+        ax.set_title(title, fontsize="small" if third is not None else "medium")
         ax.set_xlabel(_axis_label(b["variables"][p]))
-        if third is not None:
-            ax.set_title(f"{b['variables'][third]['path']} = {_value_label(b['variables'][third], panel)}",
-                         fontsize="medium")
     axes[0].set_ylabel(_axis_label(b["variables"][s]))
     fig.colorbar(filled, ax=list(axes), label=_output_label(o))
     fig.suptitle(f"scan {b['name']}: {o['name']} over {b['variables'][p]['path']} and {b['variables'][s]['path']}")

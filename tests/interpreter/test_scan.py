@@ -77,6 +77,7 @@ def test_a_decimal_step_reaches_its_end():
     assert scan.variables[0].values == ["T0 + 14.99 h", "T0 + 15 h", "T0 + 15.01 h"]
 
 
+@pytest.mark.slow
 def test_a_row_is_the_run_with_that_points_overrides(scanned):
     """Two points picked from the scan, each run with `mis run FILE --set ...`: the same numbers."""
     summary = json.loads((scanned / "out" / "summary.json").read_text())
@@ -97,6 +98,7 @@ def test_a_row_is_the_run_with_that_points_overrides(scanned):
     assert len({r["outputs"]["terminate.a"] for r in rows}) == 6  # every point is its own run
 
 
+@pytest.mark.slow
 def test_the_outputs_are_the_physics(scanned):
     """Validation: the fuel of each burn is Tsiolkovsky's (isp 320 s, 1200 kg), and the orbit after a
     tangential burn at radius r has the semi-major axis of vis-viva."""
@@ -113,6 +115,7 @@ def test_the_outputs_are_the_physics(scanned):
         assert out["raise.t"] == pytest.approx(row["variables"]["raise.at"] / 60.0, abs=1e-9)
 
 
+@pytest.mark.slow
 def test_the_table_and_the_mcap_carry_every_point(scanned):
     from mcap.reader import make_reader
 
@@ -129,6 +132,7 @@ def test_the_table_and_the_mcap_carry_every_point(scanned):
     assert messages[2]["outputs"] == block["rows"][2]["outputs"]
 
 
+@pytest.mark.slow
 def test_resume_reuses_the_points(scanned):
     r = mis("run", "s.mis", "--scan", "burn", "--out", "out", "--workers", "1", "--resume", cwd=scanned)
     assert r.returncode == 0, r.stderr
@@ -136,6 +140,7 @@ def test_resume_reuses_the_points(scanned):
     assert block["reused"] == 6 and block["failed"] == 0
 
 
+@pytest.mark.slow
 def test_the_plots_show_each_output_and_the_map(scanned):
     pytest.importorskip("matplotlib")
     r = mis("plot", "out", "--format", "png", cwd=scanned)
@@ -145,6 +150,7 @@ def test_the_plots_show_each_output_and_the_map(scanned):
     assert "scan_burn_terminate_a_map.png" not in plots  # raise.dv is a list of vectors: no map axis
 
 
+@pytest.mark.slow
 def test_a_failed_point_is_a_row_with_its_reason(tmp_path):
     """A burn that drops the orbit into the Earth fails its run; the scan records it and goes on."""
     (tmp_path / "s.mis").write_text(TWO_BODY + """

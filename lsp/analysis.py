@@ -4,14 +4,15 @@ version is answered from it."""
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from collections.abc import Sequence
+from dataclasses import dataclass, field, replace
 
-from mis.grammar.diagnostics import Diagnostic
+from mis.grammar.diagnostics import Diagnostic, Source, Span
 from mis.interpreter.frontend.files import FilePolicy
 from mis.grammar.syntax import Document, parse
 from mis.interpreter.frontend.graph import EventGraph
 from mis.interpreter.frontend.model.scenario import Scenario
-from mis.interpreter.frontend.session import Checked, check_text
+from mis.interpreter.frontend.session import Checked, check_text, with_overrides
 from mis.lsp.incremental import IncrementalParser
 from mis.lsp.index import Index, build
 
@@ -23,6 +24,7 @@ class Analysis:
     checked: Checked
     document: Document
     _index: Index | None = field(default=None, repr=False)
+    overridden: Checked | None = None  # the check with the client's `mis.overrides` (`--set`), if any
 
     @property
     def index(self) -> Index:
@@ -33,7 +35,20 @@ class Analysis:
 
     @property
     def diagnostics(self) -> list[Diagnostic]:
-        return self.checked.diagnostics
+        """`mis check`'s; with overrides, `mis check --set ...`'s: those made in an override's text
+        are shown at the top of the file, naming the override."""
+        if self.overridden is None:
+            return self.checked.diagnostics
+        out = []
+        for d, where in self.overridden.place(self.overridden.diagnostics):
+            if where is self.overridden.source:
+                out.append(d)
+                continue
+            spec = where.line_text(d.span.line) if d.span is not None else ""
+            column = f":{d.span.column}" if d.span is not None else ""
+            out.append(replace(d, message=f"in the override --set '{spec}'{column}: {d.message}",
+                               span=Span(1, 1, 1, 1, 0, 0), fixes=()))
+        return out
 
     @property
     def scenario(self) -> Scenario | None:
@@ -54,7 +69,7 @@ class Analysis:
 
 
 def analyse(text: str, path: str = "<input>", parser: IncrementalParser | None = None,
-            policy: FilePolicy | None = None) -> Analysis:
+            policy: FilePolicy | None = None, overrides: Sequence[str] = ()) -> Analysis:
     """The analysis of a text, through `mis check`'s pipeline (`session.check_text`); with
     `parser` (the file's incremental parser) the unchanged parts of the last version are not
     parsed again; the files it names are read under `policy` (default: the text's folder tree,
@@ -63,4 +78,7 @@ def analyse(text: str, path: str = "<input>", parser: IncrementalParser | None =
     checked = check_text(text, path, policy=policy, document=document)
     if document is None:
         document = checked.loaded.document if checked.loaded.document is not None else parse(text)
-    return Analysis(text, path, checked, document)
+    overridden = None
+    if overrides and not path.endswith(".json"):  # the navigation stays the file's own
+        overridden = with_overrides(Source(text, path), list(overrides), policy=policy)
+    return Analysis(text, path, checked, document, overridden=overridden)

@@ -75,6 +75,7 @@ class MisLanguageServer(LanguageServer):
         super().__init__("mis", __version__, text_document_sync_kind=lsp.TextDocumentSyncKind.Incremental)
         self.states: dict[str, _State] = {}
         self.debounce = DEBOUNCE
+        self.overrides: tuple[str, ...] = ()  # `mis.overrides`: the `--set PATH=VALUE` every check applies
 
     # -- documents
     def state(self, uri: str) -> _State:
@@ -97,7 +98,8 @@ class MisLanguageServer(LanguageServer):
             if found.text == text:
                 return found, self.lines(uri, text)
         policy = self.policy(uri)
-        future = asyncio.ensure_future(asyncio.to_thread(analyse, text, _path(uri), st.parser, policy))
+        future = asyncio.ensure_future(asyncio.to_thread(analyse, text, _path(uri), st.parser, policy,
+                                                         self.overrides))
         st.pending, st.pending_version = future, version
         found = await asyncio.shield(future)
         if st.pending is future:
@@ -143,6 +145,18 @@ class MisLanguageServer(LanguageServer):
             raise
         except Exception:  # a bug in mis: say so in the client's log, keep serving
             self.log_error("diagnostics", traceback.format_exc())
+
+    def set_overrides(self, value: object) -> None:
+        """The client's `mis.overrides` (a list of `PATH=VALUE`, as `mis check --set`); every open
+        document is checked again with them."""
+        if not isinstance(value, list | tuple) or not all(isinstance(v, str) for v in value):
+            return
+        if tuple(value) == self.overrides:
+            return
+        self.overrides = tuple(value)
+        for uri, st in self.states.items():
+            st.analysis, st.version = None, None
+            self.changed(uri, immediately=True)
 
     def closed(self, uri: str) -> None:
         st = self.states.pop(uri, None)
@@ -225,6 +239,19 @@ def initialize(ls: MisLanguageServer, params: lsp.InitializeParams) -> None:
     options = params.initialization_options
     if isinstance(options, dict) and isinstance(options.get("debounce_ms"), (int, float)):
         ls.debounce = max(0.0, float(options["debounce_ms"]) / 1000.0)
+    if isinstance(options, dict) and "overrides" in options:
+        ls.overrides = tuple(v for v in options["overrides"] or () if isinstance(v, str))
+
+
+@feature(lsp.WORKSPACE_DID_CHANGE_CONFIGURATION)
+def did_change_configuration(ls: MisLanguageServer, params: lsp.DidChangeConfigurationParams) -> None:
+    """`{"mis": {"overrides": [...]}}` (or `{"mis.overrides": [...]}`): the overrides of every check."""
+    settings = params.settings if isinstance(params.settings, dict) else {}
+    mis = settings.get("mis") if isinstance(settings.get("mis"), dict) else {}
+    if "overrides" in mis:
+        ls.set_overrides(mis["overrides"])
+    elif "mis.overrides" in settings:
+        ls.set_overrides(settings["mis.overrides"])
 
 
 @feature(lsp.TEXT_DOCUMENT_DID_OPEN)

@@ -115,7 +115,7 @@ def check_file(path: Path, allow: Sequence[str | Path] = (), overrides: Sequence
 
 
 def with_overrides(source: Source, specs: list[str], json_form: bool = False,
-                   allow: Sequence[str | Path] = ()) -> Checked:
+                   allow: Sequence[str | Path] = (), policy: FilePolicy | None = None) -> Checked:
     """The check of `source` with the overrides `specs` applied to its text (overrides.py): the
     diagnostics of the edited text, each positioned in the file or in the override it comes from."""
     applied = apply(source, specs)
@@ -126,7 +126,7 @@ def with_overrides(source: Source, specs: list[str], json_form: bool = False,
     if applied.diagnostics:
         return Checked(source, Loaded(None, applied.diagnostics), None, list(applied.diagnostics), applied,
                        list(applied.diagnostics))
-    checked = check_text(applied.text, source.path, allow=allow)
+    checked = check_text(applied.text, source.path, allow=allow, policy=policy)
     placed = [applied.origin(d) for d in checked.diagnostics]
     checked.source = source
     checked.overrides = applied

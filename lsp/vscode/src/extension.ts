@@ -31,6 +31,8 @@ async function start(): Promise<void> {
       { scheme: "untitled", language: "mis" },
     ],
     outputChannelName: "mis",
+    initializationOptions: { overrides: vscode.workspace.getConfiguration("mis").get<string[]>("overrides") ?? [] },
+    synchronize: { configurationSection: "mis" }, // mis.overrides changes reach the server
   };
   client = new LanguageClient("mis", "mis language server", serverOptions, clientOptions);
   try {

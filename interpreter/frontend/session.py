@@ -95,7 +95,7 @@ def finish(source: Source, loaded: Loaded, policy: FilePolicy | None = None) -> 
         # an initial event the file has but that was refused is reported where it is wrong, not as missing
         diags.extend(d for d in graph.diagnostics if not (written and d.code == "no-initial"))
         diags.extend(guards.check(scenario, graph))  # the predicted costs (interpreter/frontend/guards.py)
-        if loaded.document is not None and scan_items(loaded.document):
+        if loaded.document is not None and scan_items(loaded.document) and not has_errors(diags):
             found_scans, scan_diags = scans(loaded.document, source, [e.name for e in scenario.events])
             diags.extend(scan_diags)
             diags.extend(d for scan in found_scans for d in path_problems(scan, source))

@@ -210,3 +210,16 @@ def test_the_shipped_scans_check_value_by_value():
         assert checked.ok, checked.diagnostics
         assert len(file_scans(checked)) == 2
         assert scan_values(checked) == []
+
+
+def test_a_let_is_overridden_by_its_name():
+    """`--set mc_ra=259.32 deg` is the file with `let mc_ra = 259.32 deg` (the execution scan's variable)."""
+    from mis.interpreter.frontend.session import check_text, with_overrides
+
+    path = ROOT / "scenarios" / "raeb" / "raeb_execution_scans.mis"
+    text = path.read_text()
+    got = with_overrides(Source(text, str(path)), ["mc_ra=259.32 deg"])
+    want = check_text(text.replace("let mc_ra = 258.32 deg", "let mc_ra = 259.32 deg"), str(path))
+    assert got.ok and want.ok
+    assert got.loaded.scenario.model_dump() == want.loaded.scenario.model_dump()
+    assert got.loaded.scenario.model_dump() != check_text(text, str(path)).loaded.scenario.model_dump()

@@ -193,6 +193,30 @@ def _montecarlo(run: Run) -> str:
     return out
 
 
+def _scan(run: Run) -> str:
+    """The scan's table: a row per point, its variables and outputs; the least of each output in bold."""
+    b = run.summary.get("scan")
+    if not b:
+        return ""
+    out = (f"<h2>Scan {_e(b.get('name'))}</h2><p>{_e(b.get('points'))} points ({_e(b.get('combine'))}), "
+           f"{_e(b.get('failed'))} failed; <code>scan.csv</code> has the same table.</p>")
+    least = {n: m.get("index") for n, m in (b.get("minimum") or {}).items()}
+    rows = []
+    for row in b.get("rows") or []:
+        cells = "".join(_cell(row["variables"].get(v["path"]), None if not v.get("unit") else ".6g")
+                        for v in b["variables"])
+        for o in b["outputs"]:
+            bold = ' style="font-weight:bold"' if least.get(o["name"]) == row["index"] else ""
+            cells += (f'<td data-scan-row="{row["index"]}" data-output="{_e(o["name"])}"{bold}>'
+                      f'{_num(row["outputs"].get(o["name"]), ".6g")}</td>')
+        rows.append("<tr>" + _cell(row["index"], "d") + cells + _cell(row.get("reason") or row.get("status"), None)
+                    + "</tr>")
+    headings = (["point", *(v["path"] + (f" ({v['unit']}" + (f" after {v['anchor']})" if v.get("anchor") else ")")
+                                         if v.get("unit") else "") for v in b["variables"]),
+                 *(o["name"] + (f" ({o['unit']})" if o["unit"] else "") for o in b["outputs"]), "status"])
+    return out + _table(headings, rows)
+
+
 def _final(run: Run) -> str:
     f = run.summary.get("final") or {}
     if not f:
@@ -236,7 +260,7 @@ def render(run: Run, plots: list[tuple[str, str, Path]] = ()) -> str:
         head += (f'<p class="status-failed">Failed at {_e(failure.get("event"))} ({_e(failure.get("utc"))}): '
                  f"{_e(failure.get('message'))}</p>")
     body = (head + "<h2>Event timeline</h2>" + _timeline(run) + "<h2>ΔV and fuel budget</h2>" + _budget(run)
-            + "<h2>B-plane</h2>" + _bplanes(run) + _navigation(run) + _montecarlo(run) + _final(run))
+            + "<h2>B-plane</h2>" + _bplanes(run) + _navigation(run) + _montecarlo(run) + _scan(run) + _final(run))
     if plots:
         body += "<h2>Plots</h2>" + _figures(list(plots))
     body += '<p class="note">Written by mis from the run\'s summary.json and run.mcap.</p>'

@@ -148,6 +148,14 @@ def test_the_plots_show_each_output_and_the_map(scanned):
     plots = {p.name for p in (scanned / "out" / "plots").glob("scan_*.png")}
     assert "scan_burn_total_fuel.png" in plots and "scan_burn_terminate_a.png" in plots
     assert "scan_burn_terminate_a_map.png" not in plots  # raise.dv is a list of vectors: no map axis
+    import re
+
+    report = (scanned / "out" / "report.html").read_text()
+    rows = json.loads((scanned / "out" / "summary.json").read_text())["scan"]["rows"]
+    cells = re.findall(r'<td data-scan-row="(\d+)" data-output="([^"]+)"[^>]*>([^<]+)</td>', report)
+    assert len(cells) == 6 * 7
+    for k, name, text in cells:
+        assert float(text) == pytest.approx(rows[int(k)]["outputs"][name], rel=1e-5)
 
 
 @pytest.mark.slow

@@ -91,6 +91,8 @@ class _Completer:
 
     def run(self) -> list[Completion]:
         ctx = self.ctx
+        if self.in_scan():
+            return self.scan_statement()
         if not ctx.tokens:
             if ctx.depth == 0:
                 return self.item_keywords()
@@ -105,6 +107,28 @@ class _Completer:
             arg, _, _ = self.position(split_args(ctx.tokens[1:]))
             return self.value(arg, Expected("quantity", dim=dim) if dim else ANY)
         return self.statement()
+
+    # -- scans (interpreter/frontend/scans.py: not a model block)
+    def in_scan(self) -> bool:
+        frames = self.ctx.frames
+        return len(frames) == 1 and bool(frames[0].tokens) and frames[0].tokens[0].text == "scan"
+
+    def scan_statement(self) -> list[Completion]:
+        from mis.interpreter.frontend.scans import EVENT_QUANTITIES, RUN_QUANTITIES, SCAN_KEYS
+
+        toks = self.ctx.tokens
+        if not toks:
+            return [Completion(k, "key", "scan", doc) for k, doc in SCAN_KEYS.items()]
+        if toks[0].text != "output":
+            return []
+        if len(toks) >= 2 and toks[-1].text == "." and toks[-2].kind == "word":
+            head = toks[-2].text
+            return [Completion(n.split(".", 1)[1], "choice", unit, doc) for n, (unit, doc) in RUN_QUANTITIES.items()
+                    if n.startswith(head + ".")] or \
+                [Completion(q, "choice", unit, doc) for q, (unit, doc) in EVENT_QUANTITIES.items()]
+        events = sorted({sym.name for sym in self.index.symbols if sym.kind == "event" and sym.definition})
+        return [*(Completion(n, "choice", unit, doc) for n, (unit, doc) in RUN_QUANTITIES.items()),
+                *(Completion(f"{e}.dv", "choice", "m/s", f"`{e}`: " + EVENT_QUANTITIES["dv"][1]) for e in events)]
 
     # -- items and keys
     def item_keywords(self) -> list[Completion]:

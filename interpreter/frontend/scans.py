@@ -27,6 +27,15 @@ from mis.interpreter.frontend.units import UnitError, dimension_name, parse_unit
 
 MAX_POINTS = 10_000  # a scan of more points is refused at check time (guards.MAX_SAMPLES-like)
 
+SCAN_KEYS: dict[str, str] = {
+    "vary": "`vary PATH from A to B step S` or `vary PATH over [v1, v2, ...]`: a variable of the scan "
+            "(PATH as `--set` takes it; a path of more than two names as a string).",
+    "output": "`output NAME ...`: the summary quantities to tabulate (EVENT.dv, EVENT.fuel, EVENT.e, "
+              "total.fuel, ca.r, ...).",
+    "grid": "Cross the variables (the default): every combination, the first variable slowest.",
+    "zip": "Pair the variables one to one (equal numbers of values).",
+}
+
 # EVENT.QTY: a quantity of one event of the scenario, by its name (the unit it is tabulated in, what it is)
 EVENT_QUANTITIES: dict[str, tuple[str, str]] = {
     "dv": ("m/s", "the event's ΔV (`dv_m_s`), or the sum over the burns it made (a trim's, an insertion's)"),

@@ -128,10 +128,10 @@ def run(
                                                          "montecarlo block's, else 0).")] = None,
     samples: Annotated[int | None, typer.Option(help="montecarlo, consistency: the number of samples "
                                                      "(consistency: default 400).")] = None,
-    workers: Annotated[int | None, typer.Option(help="montecarlo: local worker processes.")] = None,
-    scheduler: Annotated[str | None, typer.Option(help="montecarlo: a Dask scheduler address.")] = None,
-    resume: Annotated[bool, typer.Option("--resume", help="montecarlo: run only the samples missing "
-                                                          "from OUT/samples.duckdb.")] = False,
+    workers: Annotated[int | None, typer.Option(help="montecarlo, scan: local worker processes.")] = None,
+    scheduler: Annotated[str | None, typer.Option(help="montecarlo, scan: a Dask scheduler address.")] = None,
+    resume: Annotated[bool, typer.Option("--resume", help="montecarlo, scan: run only the samples "
+                                                          "(points) missing from OUT/samples.duckdb.")] = False,
     allow_read: AllowRead = None,
     force_workers: Annotated[bool, typer.Option(
         "--force-workers", help="montecarlo: start more workers than this machine has cores.")] = False,

@@ -2,8 +2,9 @@
 
 A scan is a list of runs of the same file, each with its own `--set` overrides (overrides.py):
 `vary PATH from A to B step S` (A, A+S, ... up to B inclusive; A and B numbers, quantities, or
-`NAME ± quantity` with the same NAME, e.g. `injection + 5 h`) and `vary PATH over [v1, v2, ...]`
-(each value in .mis syntax, as written) give each variable its values; `grid` (the default)
+`NAME ± quantity` with the same NAME, e.g. `injection + 5 h`), `vary PATH over [v1, v2, ...]`
+(each value in .mis syntax, as written) and `vary PATH { v1; v2 { ... } }` (one value per line, for
+values with a block: a plugin and its parameters) give each variable its values; `grid` (the default)
 crosses them (the first variable is the slowest, MAESTRO's primary "P="), `zip` pairs them
 (equal lengths); `output NAME ...` lists the summary quantities to tabulate (OUTPUTS below).
 
@@ -268,6 +269,13 @@ def _variable(s: st.Statement, source: Source, diags: list[Diagnostic]) -> Varia
                                 getattr(args[0], "span", s.key_span) if args else s.key_span, code="scan"))
         return None
     path_span = args[0].span
+    if s.block is not None and len(args) == 1:  # vary PATH { v1; v2 { ... } }: values that take a block
+        if not s.block.statements:
+            diags.append(Diagnostic(f"'{path}' varies over no values", s.block.span, code="scan"))
+            return None
+        values = [source.text[v.span.start:v.span.end] for v in s.block.statements]
+        return Variable(path, values, path_span, s.block.span, [v.span for v in s.block.statements],
+                        None, [None] * len(values))
     kw = {a.keyword: a for a in args[1:] if isinstance(a, st.KeywordArg)}
     if "over" in kw and len(args) == 2:
         items = kw["over"].value

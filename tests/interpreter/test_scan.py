@@ -231,3 +231,23 @@ def test_a_let_is_overridden_by_its_name():
     assert got.ok and want.ok
     assert got.loaded.scenario.model_dump() == want.loaded.scenario.model_dump()
     assert got.loaded.scenario.model_dump() != check_text(text, str(path)).loaded.scenario.model_dump()
+
+
+def test_values_with_a_block_are_written_one_per_line(tmp_path):
+    """`vary PATH { v1; v2 { ... } }`: a plugin with its parameters is a value; each point is its `--set`."""
+    text = TWO_BODY + """
+scan propagators {
+  vary mission.propagator {
+    conic { center Earth }
+    patched_conic { center Earth; bodies [Earth, Moon] }
+  }
+  output terminate.a
+}
+"""
+    doc = parse(text)
+    (scan,), diags = scans(doc, Source(text, "s.mis"), ["leo", "raise", "terminate"])
+    assert not diags
+    assert scan.overrides((1,)) == ["mission.propagator=patched_conic { center Earth; bodies [Earth, Moon] }"]
+    (tmp_path / "s.mis").write_text(text.replace("bodies [Earth, Moon]", "bodies [Earth, Mooon]"))
+    r = mis("check", "s.mis", cwd=tmp_path)
+    assert r.returncode == 1 and "mission.propagator=patched_conic" in r.stdout and "Mooon" in r.stdout

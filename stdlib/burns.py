@@ -173,7 +173,8 @@ class Engine:
 @dataclass(frozen=True)
 class BurnResult:
     """A finite burn from t0 to t1: the end state and mass, the fuel, the ideal dv (integral of
-    T/m), and the fixed inertial thrust direction."""
+    T/m), and the fixed inertial thrust direction; with `samples`, the history (epochs, states 6xN,
+    masses N) at them."""
 
     t0: float
     t1: float
@@ -182,17 +183,20 @@ class BurnResult:
     fuel: float
     dv: float
     direction: np.ndarray
+    history: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
 
 
-def _integrate(rhs, t0: float, y0: np.ndarray, t1: float, rtol: float, atol: float) -> np.ndarray:
+def _integrate(rhs, t0: float, y0: np.ndarray, t1: float, rtol: float, atol: float,
+               t_eval: np.ndarray | None = None) -> np.ndarray:
+    """y(t1); with t_eval, the states at those epochs (columns), the last at t1."""
     if t1 == t0:
-        return y0.copy()
+        return y0.copy() if t_eval is None else np.repeat(y0[:, None], len(t_eval), axis=1)
     from scipy.integrate import solve_ivp  # lazily: mis run starts faster
 
-    sol = solve_ivp(rhs, (t0, t1), y0, method="DOP853", rtol=rtol, atol=atol)
+    sol = solve_ivp(rhs, (t0, t1), y0, method="DOP853", rtol=rtol, atol=atol, t_eval=t_eval)
     if not sol.success:
         raise RuntimeError(f"burn integration failed: {sol.message}")
-    return sol.y[:, -1]
+    return sol.y[:, -1] if t_eval is None else sol.y
 
 
 def coast(accel: Accel, t0: float, x0, t1: float, *, rtol: float = 1e-12, atol: float = 1e-12) -> np.ndarray:
@@ -202,9 +206,10 @@ def coast(accel: Accel, t0: float, x0, t1: float, *, rtol: float = 1e-12, atol: 
 
 
 def finite_burn(accel: Accel, t0: float, x0, m0: float, engine: Engine, direction, duration: float, *,
-                rtol: float = 1e-12, atol: float = 1e-12) -> BurnResult:
+                rtol: float = 1e-12, atol: float = 1e-12, samples: np.ndarray | None = None) -> BurnResult:
     """Integrate a burn of `duration` s from (t0, x0, m0) along the fixed inertial `direction`:
-    r'' = accel(t, r) + T(tau)/m u, m' = -mdot(tau), tau = t - t0 (MAESTRO IBURN = 1)."""
+    r'' = accel(t, r) + T(tau)/m u, m' = -mdot(tau), tau = t - t0 (MAESTRO IBURN = 1). `samples`:
+    times since ignition (increasing, from 0, ending at `duration`) of a history to keep."""
     u = np.asarray(direction, float) / np.linalg.norm(direction)
 
     def rhs(t: float, y: np.ndarray) -> np.ndarray:
@@ -214,8 +219,14 @@ def finite_burn(accel: Accel, t0: float, x0, m0: float, engine: Engine, directio
     fuel = engine.fuel(duration)
     if fuel >= m0:
         raise ValueError(f"a {duration} s burn needs {fuel} kg, more than the mass {m0} kg")
-    y1 = _integrate(rhs, t0, np.concatenate([np.asarray(x0, float), [m0]]), t0 + duration, rtol, atol)
-    return BurnResult(t0, t0 + duration, y1[:6], float(y1[6]), fuel, engine.dv(m0, duration), u)
+    y0 = np.concatenate([np.asarray(x0, float), [m0]])
+    if samples is None:
+        y1 = _integrate(rhs, t0, y0, t0 + duration, rtol, atol)
+        return BurnResult(t0, t0 + duration, y1[:6], float(y1[6]), fuel, engine.dv(m0, duration), u)
+    t_eval = t0 + np.asarray(samples, float)
+    ys = _integrate(rhs, t0, y0, t0 + duration, rtol, atol, t_eval)
+    return BurnResult(t0, t0 + duration, ys[:6, -1], float(ys[6, -1]), fuel, engine.dv(m0, duration), u,
+                      (t_eval, ys[:6], ys[6]))
 
 
 @dataclass(frozen=True)

@@ -90,6 +90,10 @@ class McapRecorder:
         """/residual/<site> (simulate mode)."""
         self.write(f"/residual/{site}", schemas.RESIDUAL, record["et"], record)
 
+    def verification(self, event: str, record: dict[str, Any]) -> None:
+        """/verification/<event>: a burn verification's history, one message per sample."""
+        self.write(f"/verification/{event}", schemas.VERIFICATION, record["et"], record)
+
     def finish(self, result: Any) -> None:
         try:
             if self._viewer is not None:

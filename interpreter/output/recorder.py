@@ -25,5 +25,8 @@ class QuietRecorder:
     def residual(self, site: str, record: dict[str, Any]) -> None:
         pass
 
+    def verification(self, event: str, record: dict[str, Any]) -> None:
+        pass
+
     def finish(self, result: Any) -> None:
         pass

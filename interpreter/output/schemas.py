@@ -115,3 +115,25 @@ RESIDUAL: dict[str, Any] = {
     },
     "required": ["et", "utc", "kind", "site", "residual", "sigma"],
 }
+
+VERIFICATION: dict[str, Any] = {
+    "$schema": "https://json-schema.org/draft/2020-12/schema",
+    "title": "mis.Verification",
+    "description": "One sample of a burn verification (MAESTRO mode 5): the finite burn's thrust, mass and "
+                   "state, and each station's view, at `t_s` seconds after ignition.",
+    "type": "object",
+    "properties": {
+        "et": {"type": "number"},
+        "utc": {"type": "string"},
+        "event": {"type": "string", "description": "the burn's event"},
+        "t_s": {"type": "number", "description": "time since ignition"},
+        "thrust_n": {"type": "number"},
+        "mass_kg": {"type": "number"},
+        "center": {"type": "string"},
+        "r_km": _VEC3,
+        "v_km_s": _VEC3,
+        "stations": {"type": "object", "description": "per station: range_km, range_rate_km_s, "
+                     "elevation_deg, visible, and doppler_hz, frequency_hz when it declares a frequency"},
+    },
+    "required": ["et", "utc", "event", "t_s", "thrust_n", "mass_kg", "r_km", "v_km_s", "stations"],
+}

@@ -23,6 +23,7 @@ from mis.grammar.diagnostics import Diagnostic
 from mis.interpreter.navigation.generalized import refusals
 from mis.interpreter.frontend.graph import EventGraph, Node
 from mis.interpreter.frontend.model.kinds import EVENT_KINDS, MODES, STATISTICAL
+from mis.interpreter.run import constraints, verification
 from mis.interpreter.run.handlers import HANDLERS
 from mis.interpreter.frontend.model.scenario import Scenario
 from mis.interpreter.navigation.covariance import NavigationError
@@ -307,6 +308,7 @@ class Runner:
             before = None if v.x is None else v.x.copy()
             if node.et is not None and node.kind != "initial":
                 v.et = node.et
+            et0, mass0 = v.et, v.mass  # the ignition of a burn
             actual = self.ctx.strategy.nav.actual if self.ctx.strategy.nav is not None else None
             if actual is not None:
                 actual.event = node
@@ -316,6 +318,7 @@ class Runner:
                                              "code": "skipped"})
             else:
                 data = HANDLERS[node.kind](self.ctx, node)
+                self._check_burn(node, data, et0, before, mass0)
             if actual is not None:
                 actual.after_event(self.ctx, node, data, before)
             self.done.add(node.name)
@@ -333,6 +336,23 @@ class Runner:
                     r.state(v.name, v.et, self.ctx.to_output(v.x, v.et))
             if node.kind == "terminate":
                 return
+
+    def _check_burn(self, node: Node, data: dict[str, Any], et0: float, x0: np.ndarray | None,
+                    mass0: float | None) -> None:
+        """MAESTRO's constraints at an executed burn's ignition (warnings when violated) and its
+        verification (mode 5) when the event asks for one: both added to the event's record."""
+        found, messages = constraints.evaluate(self.ctx, node, data, et0, x0)
+        if found is not None:
+            data["constraints"] = found
+            self.result.warnings.extend({"message": m, "et": et0, "utc": et_to_iso(et0), "code": "constraint"}
+                                        for m in messages)
+        record, history = verification.verify(self.ctx, node, data, et0, x0, mass0)
+        if record is not None:
+            data["verification"] = record
+            for r in self.recorders:
+                if hasattr(r, "verification"):  # recorders that keep verification histories
+                    for message in history:
+                        r.verification(node.name, message)
 
     def _flag_divergence(self, div: dict[str, Any] | None) -> None:
         """A diverged filter (STEAP §6.4, statistics.divergence) is a result, not a success: the

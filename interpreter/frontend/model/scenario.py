@@ -32,6 +32,7 @@ from mis.interpreter.frontend.model.types import (
     Force,
     ForceProfile,
     Frame,
+    Frequency,
     Length,
     Mass,
     Ratio,
@@ -48,6 +49,7 @@ from mis.stdlib.bodies import BODIES
 
 Name = Annotated[str, Field(pattern=r"^[A-Za-z_][A-Za-z0-9_]*$")]
 VehicleRef = Annotated[str, Ref("spacecraft")]
+StationRef = Annotated[str, Ref("station")]
 # a spacecraft or a vehicle a `probe_release` creates: a main probe by its name, the miniprobes of
 # a `mini` declaration by that name (all three) or as NAME_1, NAME_2, NAME_3
 FlyingRef = Annotated[str, Ref("vehicle")]
@@ -167,6 +169,33 @@ class Probe(MisModel):
     kind: Literal["main", "mini"] = Field("main", description="Main probe, or a spin-released miniprobe.")
 
 
+class AngleWindow(MisModel):
+    """An allowed range of an angle: `45 deg to 135 deg`."""
+
+    positional: ClassVar = ("low",)
+    low: Angle = Field(ge=0, le=math.pi, description="The smallest angle allowed.")
+    high: Angle = Field(alias="to", ge=0, le=math.pi, description="The largest angle allowed (`to ...`).")
+
+    @model_validator(mode="after")
+    def _ordered(self) -> AngleWindow:
+        if self.high < self.low:
+            raise ValueError("the window's lower end is above its upper end: write `LOW to HIGH`")
+        return self
+
+
+class Constraints(MisModel):
+    """MAESTRO's constraints at every maneuver (raeb-maestro §3.1, §3.2 steps 2-3): the spin-axis/Sun
+    angle within a window, and tracking coverage at ignition. Each is reported per maneuver with its
+    value, limits and margin, and a warning when violated."""
+
+    sun_angle: AngleWindow | None = Field(
+        None, description="The allowed angle between the thrust (spin) axis and the direction from the "
+        "vehicle to the Sun at ignition, e.g. `sun_angle 45 deg to 135 deg`.")
+    visible: list[StationRef] = Field(
+        default_factory=list, description="Stations of which at least one must see the vehicle above its "
+        "elevation mask at ignition, e.g. `visible [goldstone, madrid]`.")
+
+
 class Spacecraft(MisModel):
     """A vehicle: its mass, propulsion and probes."""
 
@@ -179,6 +208,9 @@ class Spacecraft(MisModel):
     engines: list[Engine] = Field(default_factory=list, description="`engine NAME { ... }` statements.")
     motors: list[Motor] = Field(default_factory=list, description="`motor NAME { ... }` statements.")
     probes: list[Probe] = Field(default_factory=list, description="`probe NAME { ... }` statements.")
+    constraints: Constraints | None = Field(
+        None, description="Constraints checked at every maneuver of this vehicle (an event's own "
+        "`constraints` override them statement by statement).")
 
 
 class GmScale(MisModel):
@@ -288,6 +320,12 @@ class Station(MisModel):
         None, description="A-priori 1-sigma of the station's position (each of north, east, up) and its "
         "partition, e.g. `location_sigma 10 m consider`.")
     body: BodyName = Field("Earth", description="The body the station is on.")
+    frequency: Frequency | None = Field(
+        None, gt=0, description="The carrier the station receives from the vehicle, e.g. `2.2 GHz`: a burn "
+        "verification reports the doppler shift of the range rate at this frequency.")
+    doppler: Literal["two_way", "one_way"] = Field(
+        "two_way", description="The doppler of `frequency`: two_way (coherent turnaround, -2 f ρ̇/c) or "
+        "one_way (-f ρ̇/c).")
 
 
 class Sensor(MisModel):
@@ -389,6 +427,11 @@ class Output(MisModel):
 
 # ---- events --------------------------------------------------------------------------------------
 
+CONSTRAINTS_DOC = ("Constraints at this maneuver's burns (`constraints { sun_angle 45 deg to 135 deg; visible "
+                   "[goldstone] }`), over the spacecraft's statement by statement.")
+VERIFY_DOC = ("Burn verification (MAESTRO mode 5): `verify { stations [goldstone]; step 10 s; stop "
+              "closest_approach }` flies each burn finitely with the event's engine beside the run.")
+
 
 class EventBase(MisModel):
     name: Name = Field(description="The event's name (default: its kind).")
@@ -400,6 +443,23 @@ class EventBase(MisModel):
         if self.time is None and getattr(self, "kind", None) != "initial":
             raise ValueError(f"{getattr(self, 'kind', 'an event')} '{self.name}' needs a time: `at TIME` or `after TIME`")
         return self
+
+
+class Verification(MisModel):
+    """MAESTRO's midcourse and trim verification (mode 5, raeb-maestro §1.5): the burn flown as a
+    finite burn along its attitude with the engine's thrust and flow from ignition, beside the run;
+    the thrust, mass and each station's range rate (and doppler) against time since ignition, the
+    station coverage at ignition, and the target summary at the stop."""
+
+    stations: list[StationRef] | None = Field(
+        None, description="The stations of the doppler histories and coverage (default: every station).")
+    step: Duration = Field(10.0, gt=0, description="The spacing of the histories (time since ignition).")
+    stop: Literal["closest_approach", "burnout"] | None = Field(
+        None, description="Where the verification ends: at closest approach to `body` (the default for a "
+        "midcourse or maneuver) or at burnout (the default for a trim: MAESTRO's recommendation).")
+    body: BodyName | None = Field(
+        None, description="The target body (default: the event's target body, or the orbit's centre of a "
+        "trim, or the Moon).")
 
 
 class Target(MisModel):
@@ -539,6 +599,8 @@ class ManeuverEvent(EventBase):
         "state, found by targeting; pulse_train: STEAP's pulses centred on this epoch (4.60)-(4.70).")
     engine: Annotated[str, Ref("engine")] | None = Field(None, description="The engine (fuel accounting).")
     pulse: Pulse | None = Field(None, description="The pulses of model pulse_train.")
+    constraints: Constraints | None = Field(None, description=CONSTRAINTS_DOC)
+    verify: Verification | None = Field(None, description=VERIFY_DOC)
 
 
 class Condition(MisModel):
@@ -577,6 +639,8 @@ class MidcourseEvent(EventBase):
                                      "geometric event (STEAP KMXQ 4).")
     aimpoint: Aimpoint | None = Field(None, description="Biased-aimpoint guidance (linear laws, "
                                       "covariance and simulate modes).")
+    constraints: Constraints | None = Field(None, description=CONSTRAINTS_DOC)
+    verify: Verification | None = Field(None, description=VERIFY_DOC)
 
     @model_validator(mode="after")
     def _aimpoint_needs_a_linear_law(self) -> MidcourseEvent:
@@ -602,6 +666,7 @@ class TargetingEvent(EventBase):
     pole: Literal["ecliptic", "equator"] = Field("ecliptic", description="B-plane reference pole.")
     compute_only: Annotated[bool, Flag()] = Field(False, description="Compute and report, do not execute.")
     engine: Annotated[str, Ref("engine")] | None = Field(None, description="The engine (fuel accounting).")
+    constraints: Constraints | None = Field(None, description=CONSTRAINTS_DOC)
 
 
 class OrbitTarget(MisModel):
@@ -631,6 +696,7 @@ class InsertionEvent(EventBase):
     engine: Annotated[str, Ref("engine")] | None = None
     strategy: Literal["anti_velocity", "out_of_plane", "in_plane", "optimized", "coplanar", "nonplanar"] = "anti_velocity"
     orbit: OrbitTarget | None = None
+    constraints: Constraints | None = Field(None, description=CONSTRAINTS_DOC)
 
 
 @event_kind("mis.interpreter.run.handlers.orbits:handle_trim")
@@ -641,6 +707,8 @@ class TrimEvent(EventBase):
     orbit: OrbitTarget
     method: Literal["hohmann_plane_change", "sun", "targeted"] = "hohmann_plane_change"
     engine: Annotated[str, Ref("engine")] | None = None
+    constraints: Constraints | None = Field(None, description=CONSTRAINTS_DOC)
+    verify: Verification | None = Field(None, description=VERIFY_DOC)
 
 
 @event_kind("mis.interpreter.run.handlers.probes:handle_probe_release")

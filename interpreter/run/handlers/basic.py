@@ -177,18 +177,10 @@ def _predicted(ctx: RunContext, when: TimeSpec | None) -> tuple[float, np.ndarra
     if when.base == "geometric":
         value = ctx.env.radius(when.body) + when.altitude if when.altitude is not None else None
         spec = EventSpec(when.geometric, when.body, terminal=True, value=value)
-        t, x, phi, limit = v.et, v.x, np.eye(6), ctx.t_start + ctx.scenario.mission.max_duration
-        while t < limit:
-            arc = ctx.propagator.propagate(t, x, min(t + 5 * 86400.0, limit), stm=True, events=[spec])
-            phi = arc.stm @ phi
-            if arc.stopped_by is not None and arc.stopped_by.spec.kind == spec.kind:
-                t_hit = arc.t1 + when.offset
-                x_hit, phi_hit = _coast(ctx, arc.t1, arc.x1, t_hit)
-                return t_hit, x_hit, phi_hit @ phi
-            if arc.stopped_by is not None:  # an impact first
-                raise Failure(f"impact on {arc.stopped_by.spec.body} before {when.describe()}", arc.t1)
-            t, x = arc.t1, arc.x1
-        raise Failure(f"{when.describe()} not reached within the mission's max_duration", t)
+        t, x, phi = coast_to_event(ctx, v.et, v.x, spec, when.describe(), stm=True)
+        t_hit = t + when.offset
+        x_hit, phi_hit = _coast(ctx, t, x, t_hit)
+        return t_hit, x_hit, phi_hit @ phi
     if when.base == "T0":
         t = ctx.scenario.mission.epoch.et + when.offset
     elif when.base == "epoch":
@@ -198,6 +190,24 @@ def _predicted(ctx: RunContext, when: TimeSpec | None) -> tuple[float, np.ndarra
                       "give a time or a geometric event", v.et)
     x1, phi = _coast(ctx, v.et, v.x, t)
     return t, x1, phi
+
+
+def coast_to_event(ctx: RunContext, t: float, x: np.ndarray, spec: EventSpec, what: str, *,
+                   stm: bool = False) -> tuple[float, np.ndarray, np.ndarray]:
+    """The first occurrence of the geometric event `spec` (what: its name in messages) from (t, x),
+    in the mission's propagator, without changing the vehicle: its epoch, state and (with `stm`) the
+    STM to it. An impact first, or no occurrence within the mission's max_duration, is a Failure."""
+    phi, limit = np.eye(6), ctx.t_start + ctx.scenario.mission.max_duration
+    while t < limit:
+        arc = ctx.propagator.propagate(t, x, min(t + 5 * 86400.0, limit), stm=stm, events=[spec])
+        if stm:
+            phi = arc.stm @ phi
+        if arc.stopped_by is not None and arc.stopped_by.spec.kind == spec.kind:
+            return arc.t1, arc.x1, phi
+        if arc.stopped_by is not None:  # an impact first
+            raise Failure(f"impact on {arc.stopped_by.spec.body} before {what}", arc.t1)
+        t, x = arc.t1, arc.x1
+    raise Failure(f"{what} not reached within the mission's max_duration", t)
 
 
 def _coast(ctx: RunContext, t0: float, x0: np.ndarray, t1: float) -> tuple[np.ndarray, np.ndarray]:

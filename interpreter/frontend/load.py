@@ -285,6 +285,7 @@ def check_names(s: Scenario, dropped: dict[str, set[str]] | None = None) -> list
                 seen[x.name] = x
     diags.extend(_probe_schedules(s))
     diags.extend(_retro_law_engines(s))
+    diags.extend(_verify_engines(s))
     if len(s.spacecraft) > 1:
         for e in s.events:
             if e.vehicle is None:
@@ -330,6 +331,26 @@ def _retro_law_engines(s: Scenario) -> list[Diagnostic]:
             out.append(Diagnostic(
                 f"law {law} needs the solid motor '{motor}' with isp and propellant (a fixed total impulse); "
                 f"it has no {missing}", m.span_of("name") or e.law.span_of("motor"), code="missing-isp"))
+    return out
+
+
+def _verify_engines(s: Scenario) -> list[Diagnostic]:
+    """A burn verification flies the burn finitely (MAESTRO §2.1): it needs the event's engine with
+    a flow or thrust profile (an isp alone gives no burn time)."""
+    out = []
+    for e in s.events:
+        if getattr(e, "verify", None) is None:
+            continue
+        sc = s.vehicle(e.vehicle)
+        engine = next((en for en in (sc.engines if sc else []) if en.name == e.engine), None)
+        if e.engine is None or (engine is not None and engine.flow is None and engine.thrust is None):
+            what = (f"{e.kind} '{e.name}' names no `engine`" if e.engine is None
+                    else f"engine '{e.engine}' has no `flow` or `thrust` profile")
+            out.append(Diagnostic(
+                f"a burn verification flies the burn with its engine's thrust and flow: {what}",
+                e.span_of("verify") or e.span_of("name"), code="verify-engine",
+                hints=("give the event `engine NAME`, an engine with `flow` or `thrust` "
+                       "(e.g. `flow 0.02404 kg/s -> 0.01202 kg/s over 900 s`)",)))
     return out
 
 

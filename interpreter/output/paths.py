@@ -30,15 +30,17 @@ def _turn_deg(a: np.ndarray, b: np.ndarray) -> float:
     return float(np.degrees(np.arccos(np.clip(a @ b / (na * nb), -1.0, 1.0))))
 
 
-def dense(et: np.ndarray, r: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Epochs and positions of a smooth path through the records (the records included)."""
+def dense(et: np.ndarray, r: np.ndarray, v: np.ndarray, min_pieces: int = 1) -> tuple[np.ndarray, np.ndarray]:
+    """Epochs and positions of a smooth path through the records (the records included); at least
+    `min_pieces` per interval (an orbit about a body other than the centre turns little as seen
+    from the centre)."""
     if len(et) < 2:
         return np.asarray(et, dtype=float), np.asarray(r, dtype=float)
     times, points = [et[:1]], [r[:1]]
     for k in range(len(et) - 1):
         dt = float(et[k + 1] - et[k])
         if dt > 0:
-            pieces = int(np.clip(np.ceil(_turn_deg(r[k], r[k + 1]) / MAX_TURN_DEG), 1, MAX_PIECES))
+            pieces = int(np.clip(np.ceil(_turn_deg(r[k], r[k + 1]) / MAX_TURN_DEG), min_pieces, MAX_PIECES))
             s = np.arange(1, pieces + 1) / pieces
             times.append(et[k] + s * dt)
             seg = _hermite(r[k], v[k], r[k + 1], v[k + 1], dt, s)

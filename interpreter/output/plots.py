@@ -429,7 +429,9 @@ def figures(run: Run) -> list[Plot]:
         out.append(dv_histogram_plot(run, dvs))
     if any(run.residuals.values()):
         out.append(residual_plot(run))
-    return out
+    from mis.interpreter.output import mission_plots  # the final orbit, burn verifications
+
+    return out + mission_plots.figures(run)
 
 
 def write(run: Run, folder: Path, formats: tuple[str, ...] = FORMATS,

@@ -3,7 +3,9 @@ allowed range at every maneuver ... tracking visibility must be ensured in the v
 maneuver"), evaluated at the ignition of every executed burn: the value, the limits, the margin and
 whether it is violated, for the event's record (`constraints`) and a warning when violated.
 
-The constraints of a burn are its event's `constraints` over the spacecraft's, statement by statement;
+The constraints of a burn are its event's `constraints` over the spacecraft's, statement by statement
+(the spacecraft's hold for the burns of its own engines and motors: a `maneuver` without an engine
+is an external ΔV, such as an injection error);
 a burn another event scheduled (an insertion's execution, a trim's impulses, a midcourse executed
 later) takes those of the event that scheduled it. The thrust axis is the ΔV's direction (the
 attitude of a finite burn)."""
@@ -20,6 +22,7 @@ from mis.interpreter.frontend.model.scenario import Constraints, Scenario, Stati
 from mis.interpreter.run.context import RunContext
 from mis.stdlib.maneuver_geometry import station_view, sun_angle
 from mis.stdlib.measurements import GeocentricStation, GeodeticStation
+from mis.stdlib.timescales import et_to_iso
 
 
 def station_model(st: Station) -> GeodeticStation | GeocentricStation:
@@ -38,7 +41,9 @@ def constraints_of(s: Scenario, node: Node) -> Constraints | None:
     event = source_event(s, node)
     own = getattr(event, "constraints", None)
     sc = s.vehicle(getattr(event, "vehicle", None))
-    base = sc.constraints if sc is not None else None
+    # the spacecraft's hold for its own propulsion: a ΔV without an engine or motor is external
+    propelled = getattr(event, "engine", None) is not None or getattr(event, "motor", None) is not None
+    base = sc.constraints if sc is not None and propelled else None
     if own is None and base is None:
         return None
     pick = lambda key, empty: next((getattr(c, key) for c in (own, base)  # noqa: E731
@@ -108,5 +113,5 @@ def evaluate(ctx: RunContext, node: Node, data: dict[str, Any], et: float,
         if best < 0.0:
             warnings.append(f"{node.name}: no station of {', '.join(c.visible)} sees the vehicle at ignition "
                             f"(best elevation margin {best:.2f} deg)")
-    out["violated"] = any(part["violated"] for part in out.values())
-    return out, warnings
+    violated = any(part["violated"] for part in out.values())
+    return {"et": et, "utc": et_to_iso(et), **out, "violated": violated}, warnings

@@ -121,7 +121,8 @@ def _trajectory(run: Run, body: str, tracks: dict[str, np.ndarray], others: dict
 
     fig, axes = _figure(2)
     extent = max((float(np.nanmax(np.abs(p))) for p in tracks.values() if np.isfinite(p).any()), default=0.0)
-    scale, unit = (1e6, "10⁶ km") if extent > 2e6 else (1.0, "km")  # interplanetary: millions of km
+    # interplanetary: millions of km; cislunar: thousands, so the ticks of a narrow panel do not collide
+    scale, unit = (1e6, "10⁶ km") if extent > 2e6 else (1e3, "10³ km") if extent > 2e5 else (1.0, "km")
     radius = (BODIES[body].radius if body in BODIES else 0.0) / scale
     for ax, (i, j, a, b) in zip(axes, [(0, 1, "X", "Y"), (0, 2, "X", "Z")], strict=True):
         ax.add_patch(Circle((0, 0), radius, color=BODY_COLORS.get(body, "0.3"), alpha=0.4, zorder=0,
@@ -138,8 +139,10 @@ def _trajectory(run: Run, body: str, tracks: dict[str, np.ndarray], others: dict
             burn = e.get("dv_m_s") is not None
             ax.plot([p[i] / scale], [p[j] / scale], "^" if burn else "o", color="tab:red" if burn else "k",
                     markersize=6, gid=f"event:{e['name']}")
-            ax.annotate(e["name"], (p[i] / scale, p[j] / scale), textcoords="offset points", xytext=(4, 4),
-                        fontsize="small")
+        labels = [ax.annotate(text, (p[i] / scale, p[j] / scale), textcoords="offset points", xytext=(4, 4),
+                              fontsize="small")
+                  for text, p in _event_labels(events, i, j, 0.08 * max(extent, radius * scale))]
+        _declutter(fig, labels)
         ax.set_xlabel(f"{a} ({unit}, ICRF axes)")
         ax.set_ylabel(f"{b} ({unit}, ICRF axes)")
         ax.set_aspect("equal", adjustable="datalim")
@@ -152,6 +155,44 @@ def _trajectory(run: Run, body: str, tracks: dict[str, np.ndarray], others: dict
     return Plot(f"trajectory_{body.lower()}", f"Trajectory, {body}-centred",
                 f"The trajectory relative to {what}, projected on the ICRF X–Y and X–Z planes; "
                 "events marked (triangles: maneuvers).", fig)
+
+
+def _event_labels(events: list[tuple[dict[str, Any], np.ndarray]], i: int, j: int, near: float,
+                  ) -> list[tuple[str, np.ndarray]]:
+    """One label per group of events drawn within `near` (km) of each other in the (i, j)
+    projection, so that names never print over one another: a lone name, two names, or the first
+    and last of a run of events (the lunar orbit's events at the scale of the approach)."""
+    groups: list[list[tuple[dict[str, Any], np.ndarray]]] = []
+    for e, p in events:
+        home = next((g for g in groups if math.hypot(g[0][1][i] - p[i], g[0][1][j] - p[j]) < near), None)
+        if home is None:
+            groups.append([(e, p)])
+        else:
+            home.append((e, p))
+    out = []
+    for g in groups:
+        names = [e["name"] for e, _ in g]
+        text = ", ".join(names) if len(names) <= 2 else f"{names[0]} … {names[-1]} ({len(names)} events)"
+        out.append((text, g[0][1]))
+    return out
+
+
+def _declutter(fig: Any, labels: list[Any], step: float = 11.0) -> None:
+    """Move each label down by `step` points until its box overlaps no label placed before it (on
+    the figure as laid out)."""
+    if len(labels) < 2:
+        return
+    renderer = fig.canvas.get_renderer()
+    fig.canvas.draw()
+    placed: list[Any] = []
+    for label in labels:
+        for _ in range(12):
+            box = label.get_window_extent(renderer)
+            if not any(box.overlaps(other) for other in placed):
+                break
+            x, y = label.xyann
+            label.xyann = (x, y - step)
+        placed.append(label.get_window_extent(renderer))
 
 
 def _relative(run: Run, vehicle: str, body: str) -> tuple[np.ndarray, np.ndarray] | None:

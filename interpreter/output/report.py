@@ -1,6 +1,7 @@
 """DIR/report.html: one self-contained page per run (no network: inline CSS, the plots as data
-URIs), from the run's outputs: the event timeline, the ΔV and fuel budget, the B-plane results,
-navigation and Monte Carlo statistics where present, the final state, and the plots.
+URIs), from the run's outputs: the event timeline, the ΔV and fuel budget, the maneuver constraints,
+the B-plane results, navigation and Monte Carlo statistics and burn verifications where present, the
+final state and the final orbit about a body, and the plots.
 
 Every number taken from summary.json sits in a cell that names its source
 (`data-event`, `data-field`), so tools and tests can check the page against the summary.
@@ -206,6 +207,87 @@ def _final(run: Run) -> str:
                                             "vx (km/s)", "vy (km/s)", "vz (km/s)", "mass (kg)"], [row], 3)
 
 
+ORBIT_FIELDS = [("a_km", "a (km)", ".3f"), ("e", "e", ".6f"), ("i_deg", "i (deg)", ".4f"),
+                ("raan_deg", "Ω (deg)", ".3f"), ("argp_deg", "ω (deg)", ".3f"), ("rp_km", "rp (km)", ".3f"),
+                ("ra_km", "ra (km)", ".3f")]
+
+
+def _final_orbit(run: Run) -> str:
+    """The final osculating orbit about a body (a lunar orbit's a, e, i, rp, ra, period, altitudes)."""
+    from mis.interpreter.output.mission_plots import final_orbit, period_s
+
+    found = final_orbit(run)
+    if found is None:
+        return ""
+    body, el = found
+    from mis.stdlib.bodies import BODIES
+
+    radius = BODIES[body].radius
+    cells = "".join(_cell(el.get(f), fmt, "final", f"elements.{f}") for f, _, fmt in ORBIT_FIELDS)
+    ra = el.get("ra_km")
+    row = ("<tr>" + _cell(el.get("frame"), None) + cells + _cell(period_s(el, body) / 3600.0, ".4f")
+           + _cell(el["rp_km"] - radius, ".1f") + _cell(None if ra is None else ra - radius, ".1f") + "</tr>")
+    return (f"<h2>Final orbit about {_e(body)}</h2>"
+            f"<p>Osculating elements at {_e((run.summary.get('final') or {}).get('utc'))}, about {_e(body)} "
+            f"(radius {radius:,.1f} km).</p>"
+            + _table(["frame"] + [h for _, h, _ in ORBIT_FIELDS] + ["period (h)", "rp altitude (km)",
+                                                                  "ra altitude (km)"], [row], 1))
+
+
+def _constraints(run: Run) -> str:
+    """MAESTRO's constraints at each burn: the spin-axis/Sun angle and tracking coverage."""
+    events = [e for e in run.events if e.get("constraints")]
+    if not events:
+        return ""
+    rows = []
+    for e in events:
+        c, name = e["constraints"], e["name"]
+        sun, vis = c.get("sun_angle") or {}, c.get("visibility") or {}
+        rows.append("<tr>" + _cell(name, None) + _cell(c.get("utc"), None)
+                    + _cell(sun.get("value_deg"), ".2f", name, "constraints.sun_angle.value_deg")
+                    + _cell(f"{sun['min_deg']:g} to {sun['max_deg']:g}" if sun else None, None)
+                    + _cell(sun.get("margin_deg"), ".2f", name, "constraints.sun_angle.margin_deg")
+                    + _cell(", ".join(vis.get("visible", [])) or ("none" if vis else None), None)
+                    + _cell(vis.get("margin_deg"), ".2f", name, "constraints.visibility.margin_deg")
+                    + _cell("VIOLATED" if c.get("violated") else "ok", None) + "</tr>")
+    return ("<h2>Maneuver constraints</h2>"
+            + _table(["burn", "ignition (UTC)", "Sun angle (deg)", "allowed (deg)", "margin (deg)",
+                      "stations in view", "elevation margin (deg)", "verdict"], rows, 2))
+
+
+def _verifications(run: Run) -> str:
+    """Burn verifications (MAESTRO mode 5): the target summary and the coverage at ignition."""
+    events = [e for e in run.events if e.get("verification")]
+    if not events:
+        return ""
+    rows, cover = [], []
+    for e in events:
+        v, name = e["verification"], e["name"]
+        att = v["attitude"]
+        ca = v.get("closest_approach")
+        stop = (f"closest approach {ca['utc']}: r {ca['r_km']:,.2f} km, i {ca['inclination_deg']:.3f}°" if ca
+                else f"burnout: a {v['elements']['a_km']:,.3f} km, e {v['elements']['e']:.6f}")
+        diff = ", ".join(f"{k} {val:+.4g}" for k, val in v["finite_minus_impulsive"].items())
+        rows.append("<tr>" + _cell(name, None) + _cell(v["ignition_utc"], None)
+                    + _cell(v["burn_s"], ".2f", name, "verification.burn_s")
+                    + _cell(v["fuel_kg"], ".3f", name, "verification.fuel_kg")
+                    + _cell(att["ra_deg"], ".2f", name, "verification.attitude.ra_deg")
+                    + _cell(att["dec_deg"], ".2f", name, "verification.attitude.dec_deg")
+                    + _cell(v["sun_angle_deg"], ".2f", name, "verification.sun_angle_deg")
+                    + _cell(stop, None) + _cell(diff, None) + "</tr>")
+        for st, c in v["coverage"].items():
+            cover.append("<tr>" + _cell(name, None) + _cell(st, None) + _cell(c["local_time"], None)
+                         + _cell(c["elevation_deg"], ".1f") + _cell(c["azimuth_deg"], ".1f")
+                         + _cell(c["range_rate_km_s"], ".4f") + _cell("yes" if c["visible"] else "no", None)
+                         + "</tr>")
+    return ("<h2>Burn verification</h2>"
+            + _table(["burn", "ignition (UTC)", "burn (s)", "fuel (kg)", "RA (deg)", "Dec (deg)",
+                      "Sun angle (deg)", "at the stop (finite burn)", "finite − impulse"], rows, 2)
+            + "<h3>Station coverage at ignition</h3>"
+            + _table(["burn", "station", "local time", "elevation (deg)", "azimuth (deg)", "range rate (km/s)",
+                      "visible"], cover, 3))
+
+
 def _figures(plots: list[tuple[str, str, Path]]) -> str:
     """(title, caption, image file) as <figure>s with the image inlined as a data URI."""
     out = []
@@ -236,7 +318,8 @@ def render(run: Run, plots: list[tuple[str, str, Path]] = ()) -> str:
         head += (f'<p class="status-failed">Failed at {_e(failure.get("event"))} ({_e(failure.get("utc"))}): '
                  f"{_e(failure.get('message'))}</p>")
     body = (head + "<h2>Event timeline</h2>" + _timeline(run) + "<h2>ΔV and fuel budget</h2>" + _budget(run)
-            + "<h2>B-plane</h2>" + _bplanes(run) + _navigation(run) + _montecarlo(run) + _final(run))
+            + _constraints(run) + "<h2>B-plane</h2>" + _bplanes(run) + _navigation(run) + _montecarlo(run)
+            + _verifications(run) + _final(run) + _final_orbit(run))
     if plots:
         body += "<h2>Plots</h2>" + _figures(list(plots))
     body += '<p class="note">Written by mis from the run\'s summary.json and run.mcap.</p>'

@@ -19,7 +19,7 @@ from typing import Any
 import numpy as np
 
 from mis.interpreter.output import paths
-from mis.interpreter.output.plots import VEHICLE_COLORS, Plot, _figure, _km, _legend
+from mis.interpreter.output.plots import VEHICLE_COLORS, Plot, _declutter, _figure, _km, _legend
 from mis.interpreter.output.run_data import Run
 from mis.stdlib.bodies import BODIES
 
@@ -180,13 +180,16 @@ def _label_events(ax: Any, events: list[tuple[str, np.ndarray, bool]], reach: fl
     angles = [math.atan2(p[1], p[0]) for _, p, _ in events]
     ring = 0.8 * reach
     spread = _spread(angles, gap=min(0.26, 2 * math.pi / len(events)))
+    labels, steps = [], []
     for (name, p, burn), a in zip(events, spread, strict=True):
         ax.plot([p[0]], [p[1]], "^" if burn else "o", color="tab:red" if burn else "k", markersize=5,
                 zorder=3, gid=f"event:{name}")
         x, y = ring * math.cos(a), ring * math.sin(a)
-        ax.annotate(name, (p[0], p[1]), xytext=(x, y), textcoords="data", fontsize="small",
-                    ha="left" if math.cos(a) >= 0 else "right", va="center",
-                    arrowprops={"arrowstyle": "-", "color": "0.5", "linewidth": 0.6})
+        labels.append(ax.annotate(name, (p[0], p[1]), xytext=(x, y), textcoords="data", fontsize="small",
+                                  ha="left" if math.cos(a) >= 0 else "right", va="center",
+                                  arrowprops={"arrowstyle": "-", "color": "0.5", "linewidth": 0.6}))
+        steps.append((0.0, 0.03 * reach * (1.0 if math.sin(a) >= 0 else -1.0)))  # away from the equator line
+    _declutter(ax.figure, labels, steps)
 
 
 def _element_table(ax: Any, el: dict[str, Any], body: str, run: Run) -> None:

@@ -177,22 +177,25 @@ def _event_labels(events: list[tuple[dict[str, Any], np.ndarray]], i: int, j: in
     return out
 
 
-def _declutter(fig: Any, labels: list[Any], step: float = 11.0) -> None:
-    """Move each label down by `step` points until its box overlaps no label placed before it (on
-    the figure as laid out)."""
+def _declutter(fig: Any, labels: list[Any], steps: list[tuple[float, float]] | None = None) -> None:
+    """Move each label by its step (in its own text coordinates; default 11 points down) until its
+    box overlaps no label placed before it, on the figure as laid out."""
     if len(labels) < 2:
         return
+    from matplotlib.text import Text
+
     renderer = fig.canvas.get_renderer()
     fig.canvas.draw()
     placed: list[Any] = []
-    for label in labels:
-        for _ in range(12):
-            box = label.get_window_extent(renderer)
+    for k, label in enumerate(labels):
+        dx, dy = (0.0, -11.0) if steps is None else steps[k]
+        for _ in range(40):
+            box = Text.get_window_extent(label, renderer)  # the text, not its leader line
             if not any(box.overlaps(other) for other in placed):
                 break
             x, y = label.xyann
-            label.xyann = (x, y - step)
-        placed.append(label.get_window_extent(renderer))
+            label.xyann = (x + dx, y + dy)
+        placed.append(Text.get_window_extent(label, renderer))
 
 
 def _relative(run: Run, vehicle: str, body: str) -> tuple[np.ndarray, np.ndarray] | None:

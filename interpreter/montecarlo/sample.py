@@ -75,7 +75,7 @@ def probe_simulations(events: list[dict[str, Any]]) -> dict[str, Any]:
 
 KEEP = ("name", "kind", "et", "utc", "dv_m_s", "dv_km_s", "fuel_kg", "burn_s", "mass_kg", "bplane", "elements",
         "target_errors", "skipped", "perilune", "estimated_elements", "elements_error", "estimated_bplane",
-        "bplane_error", "bplane_actual", "bplane_delivery_error")
+        "bplane_error", "bplane_actual", "bplane_delivery_error", "constraints")
 
 
 def _compact(e: dict[str, Any]) -> dict[str, Any]:

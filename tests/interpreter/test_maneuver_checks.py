@@ -275,3 +275,15 @@ def test_a_frequency_needs_a_frequency_unit(tmp_path):
     path.write_text(EARTH_ORBIT.replace("frequency 2.2 GHz", "frequency 2.2 s"))
     r = mis("check", str(path))
     assert r.returncode == 1 and "expected a frequency" in r.stdout
+
+
+def test_a_constraint_margin_is_a_monte_carlo_criterion_of_a_sample(earth_orbit):
+    """A sample keeps each burn's constraints (montecarlo/sample.py), so a criterion can bound a margin."""
+    from mis.interpreter.montecarlo.sample import _compact
+    from mis.interpreter.montecarlo.statistics import Criterion
+
+    summary, _ = earth_orbit
+    sample = {"status": "ok", "events": [_compact(e) for e in summary["events"]]}
+    margin = next(e for e in summary["events"] if e["name"] == "burn")["constraints"]["sun_angle"]["margin_deg"]
+    assert Criterion("events.burn.constraints.sun_angle.margin_deg", 0.0).met(sample) == (margin >= 0.0)
+    assert Criterion("events.burn.constraints.visibility.margin_deg", -90.0).met(sample)

@@ -31,7 +31,7 @@ PHASE_COLORS = ("tab:blue", "tab:green", "tab:purple", "tab:brown", "tab:pink", 
 
 
 def final_orbit(run: Run) -> tuple[str, dict[str, Any]] | None:
-    """The body and elements of the run's final closed orbit about a body other than a star, if any."""
+    """The body and elements of the run's final closed orbit about a body other than the Sun, if any."""
     el = (run.summary.get("final") or {}).get("elements") or {}
     body = el.get("center")
     if body not in BODIES or body == "Sun" or el.get("e") is None or el["e"] >= 1.0 or el.get("a_km") is None:
@@ -116,6 +116,8 @@ def _events_in_orbit(run: Run, t: np.ndarray, rel: np.ndarray, t_from: float) ->
 def orbit_plot(run: Run) -> Plot | None:
     """The final orbit in its plane, to scale, with the events and the final elements."""
     found = final_orbit(run)
+    if found is not None and found[0] == run.center:  # an orbit about the centre: trajectory_<centre> shows it
+        return None
     data = _relative_path(run, found[0]) if found else None
     if found is None or data is None:
         return None

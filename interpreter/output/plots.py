@@ -69,12 +69,19 @@ def _figure(ncols: int = 1, nrows: int = 1, **kw: Any) -> tuple[Any, Any]:
 
 
 def _km(ax: Any) -> None:
-    """Whole kilometres with thousands separators, few enough ticks not to collide."""
+    """Whole kilometres with thousands separators, few enough ticks not to collide; an axis that
+    reaches 200,000 km writes its ticks in thousands ("150k"), which a narrow panel has room for."""
     from matplotlib.ticker import FuncFormatter, MaxNLocator
+
+    def formatter(axis: Any) -> FuncFormatter:
+        def text(v: float, _: Any) -> str:
+            big = max(abs(x) for x in axis.get_view_interval()) >= 2e5
+            return f"{v / 1e3:,.0f}k" if big and v != 0 else f"{v:,.0f}"
+        return FuncFormatter(text)
 
     for axis in (ax.xaxis, ax.yaxis):
         axis.set_major_locator(MaxNLocator(6))
-        axis.set_major_formatter(FuncFormatter(lambda v, _: f"{v:,.0f}"))
+        axis.set_major_formatter(formatter(axis))
 
 
 def _legend(ax: Any, **kw: Any) -> None:
@@ -121,8 +128,7 @@ def _trajectory(run: Run, body: str, tracks: dict[str, np.ndarray], others: dict
 
     fig, axes = _figure(2)
     extent = max((float(np.nanmax(np.abs(p))) for p in tracks.values() if np.isfinite(p).any()), default=0.0)
-    # interplanetary: millions of km; cislunar: thousands, so the ticks of a narrow panel do not collide
-    scale, unit = (1e6, "10⁶ km") if extent > 2e6 else (1e3, "10³ km") if extent > 2e5 else (1.0, "km")
+    scale, unit = (1e6, "10⁶ km") if extent > 2e6 else (1.0, "km")  # interplanetary: millions of km
     radius = (BODIES[body].radius if body in BODIES else 0.0) / scale
     for ax, (i, j, a, b) in zip(axes, [(0, 1, "X", "Y"), (0, 2, "X", "Z")], strict=True):
         ax.add_patch(Circle((0, 0), radius, color=BODY_COLORS.get(body, "0.3"), alpha=0.4, zorder=0,

@@ -130,6 +130,7 @@ def _trajectory(run: Run, body: str, tracks: dict[str, np.ndarray], others: dict
     extent = max((float(np.nanmax(np.abs(p))) for p in tracks.values() if np.isfinite(p).any()), default=0.0)
     scale, unit = (1e6, "10⁶ km") if extent > 2e6 else (1.0, "km")  # interplanetary: millions of km
     radius = (BODIES[body].radius if body in BODIES else 0.0) / scale
+    labels: list[Any] = []
     for ax, (i, j, a, b) in zip(axes, [(0, 1, "X", "Y"), (0, 2, "X", "Z")], strict=True):
         ax.add_patch(Circle((0, 0), radius, color=BODY_COLORS.get(body, "0.3"), alpha=0.4, zorder=0,
                             label=f"{body} (to scale)"))
@@ -145,10 +146,9 @@ def _trajectory(run: Run, body: str, tracks: dict[str, np.ndarray], others: dict
             burn = e.get("dv_m_s") is not None
             ax.plot([p[i] / scale], [p[j] / scale], "^" if burn else "o", color="tab:red" if burn else "k",
                     markersize=6, gid=f"event:{e['name']}")
-        labels = [ax.annotate(text, (p[i] / scale, p[j] / scale), textcoords="offset points", xytext=(4, 4),
-                              fontsize="small")
-                  for text, p in _event_labels(events, i, j, 0.08 * max(extent, radius * scale))]
-        _declutter(fig, labels)
+        labels += [ax.annotate(text, (p[i] / scale, p[j] / scale), textcoords="offset points", xytext=(4, 4),
+                               fontsize="small")
+                   for text, p in _event_labels(events, i, j, 0.08 * max(extent, radius * scale))]
         ax.set_xlabel(f"{a} ({unit}, ICRF axes)")
         ax.set_ylabel(f"{b} ({unit}, ICRF axes)")
         ax.set_aspect("equal", adjustable="datalim")
@@ -156,6 +156,7 @@ def _trajectory(run: Run, body: str, tracks: dict[str, np.ndarray], others: dict
         _km(ax)
     _legend(axes[0], loc="best")
     fig.suptitle(f"{run.summary.get('scenario', '')}: {', '.join(tracks)}, {body}-centred")
+    _declutter(fig, labels)  # on the finished figure, as it will be laid out
     near = f"{body} (within {BODY_RANGE:g} spheres of influence)"
     what = "the run's centre" if body == run.center else near
     return Plot(f"trajectory_{body.lower()}", f"Trajectory, {body}-centred",
@@ -197,11 +198,11 @@ def _declutter(fig: Any, labels: list[Any], steps: list[tuple[float, float]] | N
         dx, dy = (0.0, -11.0) if steps is None else steps[k]
         for _ in range(40):
             box = Text.get_window_extent(label, renderer)  # the text, not its leader line
-            if not any(box.overlaps(other) for other in placed):
+            if not any(box.overlaps(other) for other in placed):  # `placed` holds padded boxes
                 break
             x, y = label.xyann
             label.xyann = (x + dx, y + dy)
-        placed.append(Text.get_window_extent(label, renderer))
+        placed.append(Text.get_window_extent(label, renderer).expanded(1.02, 1.5))  # room for a re-layout
 
 
 def _relative(run: Run, vehicle: str, body: str) -> tuple[np.ndarray, np.ndarray] | None:

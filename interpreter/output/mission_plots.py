@@ -240,6 +240,7 @@ def _verification_figure(run: Run, name: str, v: dict[str, Any], h: dict[str, An
     mass = thrust.twinx()
     lines += mass.plot(t, h["mass_kg"], color="tab:blue", linestyle="--", linewidth=1.6, label="mass (kg, right)")
     mass.set_ylabel("mass (kg)", color="tab:blue")
+    mass.ticklabel_format(axis="y", useOffset=False)
     thrust.legend(lines, [ln.get_label() for ln in lines], fontsize="small", loc="lower left")
     has_doppler = False
     for k, (station, s) in enumerate(h["stations"].items()):
@@ -276,12 +277,14 @@ def _masked(ax: Any, t: np.ndarray, y: np.ndarray, seen: np.ndarray, color: str,
 def _summary_text(ax: Any, v: dict[str, Any]) -> None:
     ax.axis("off")
     att = v["attitude"]
-    lines = [f"ignition   {v['ignition_utc']}", f"burn time  {v['burn_s']:.1f} s   ΔV {v['dv_m_s']:.3f} m/s",
+    lines = [f"ignition   {v['ignition_utc']}", f"burn time  {v['burn_s']:.2f} s   ΔV {v['dv_m_s']:.3f} m/s",
              f"fuel       {v['fuel_kg']:.3f} kg   mass {v['mass_kg']:.2f} kg",
              f"attitude   RA {att['ra_deg']:.2f}°  Dec {att['dec_deg']:.2f}°",
              f"Sun angle  {v['sun_angle_deg']:.2f}°", ""]
     ca = v.get("closest_approach")
-    if ca is not None:
+    if v.get("stop_failure"):
+        lines += [f"stop ({v['stop']}) not reached:", f"  {v['stop_failure'][:44]}"]
+    elif ca is not None:
         imp, d = v["impulsive_closest_approach"], v["finite_minus_impulsive"]
         lines += [f"closest approach to {v['body']}", f"  {ca['utc']}",
                   f"  r {ca['r_km']:,.2f} km   i {ca['inclination_deg']:.3f}°",
@@ -291,7 +294,7 @@ def _summary_text(ax: Any, v: dict[str, Any]) -> None:
         el, d = v["elements"], v["finite_minus_impulsive"]
         lines += [f"at burnout about {v['body']}", f"  a {el['a_km']:,.3f} km  e {el['e']:.6f}",
                   f"  i {el['i_deg']:.4f}°  rp {el['rp_km']:,.3f} km",
-                  f"  finite−impulse: Δa {d.get('a_km', 0):+.4f} km  Δe {d.get('e', 0):+.2e}"]
+                  f"  finite−impulse: Δa {d.get('a_km', 0):+.3g} km  Δe {d.get('e', 0):+.2e}"]
     lines += ["", "coverage at ignition", f"  {'station':<10} {'LT':<5}  {'el':>6}  {'az':>6}  {'ρdot km/s':>9}"]
     for station, c in v["coverage"].items():
         el_s = "—" if c["elevation_deg"] is None else f"{c['elevation_deg']:5.1f}°"

@@ -265,9 +265,13 @@ def _verifications(run: Run) -> str:
         v, name = e["verification"], e["name"]
         att = v["attitude"]
         ca = v.get("closest_approach")
-        stop = (f"closest approach {ca['utc']}: r {ca['r_km']:,.2f} km, i {ca['inclination_deg']:.3f}°" if ca
-                else f"burnout: a {v['elements']['a_km']:,.3f} km, e {v['elements']['e']:.6f}")
-        diff = ", ".join(f"{k} {val:+.4g}" for k, val in v["finite_minus_impulsive"].items())
+        if v.get("stop_failure"):
+            stop = f"not reached: {v['stop_failure']}"
+        elif ca:
+            stop = f"closest approach {ca['utc']}: r {ca['r_km']:,.2f} km, i {ca['inclination_deg']:.3f}°"
+        else:
+            stop = f"burnout: a {v['elements']['a_km']:,.3f} km, e {v['elements']['e']:.6f}"
+        diff = ", ".join(f"{k} {val:+.4g}" for k, val in (v.get("finite_minus_impulsive") or {}).items())
         rows.append("<tr>" + _cell(name, None) + _cell(v["ignition_utc"], None)
                     + _cell(v["burn_s"], ".2f", name, "verification.burn_s")
                     + _cell(v["fuel_kg"], ".3f", name, "verification.fuel_kg")

@@ -94,7 +94,11 @@ def verify(ctx: RunContext, node: Node, data: dict[str, Any], et0: float, x0: np
                "sun_angle_deg": math.degrees(sun_angle_at(ctx, et0, x0, axis)), "body": body,
                "stop": _stop(spec, event)}
     impulsive = x0 + np.concatenate([np.zeros(3), dv * axis])
-    summary.update(_at_stop(ctx, node.name, summary["stop"], body, (burn.t1, burn.x1, burn.m1), (et0, impulsive)))
+    try:
+        summary.update(_at_stop(ctx, node.name, summary["stop"], body, (burn.t1, burn.x1, burn.m1),
+                                (et0, impulsive)))
+    except Failure as err:  # the stop not reached (an impact first, max_duration): a result, the run goes on
+        summary["stop_failure"] = str(err)
     coverage = {st.name: _coverage(ctx, st, et0, x0) for st in stations}
     return {**summary, "coverage": coverage, "history": history}, messages
 

@@ -287,3 +287,25 @@ def test_a_constraint_margin_is_a_monte_carlo_criterion_of_a_sample(earth_orbit)
     margin = next(e for e in summary["events"] if e["name"] == "burn")["constraints"]["sun_angle"]["margin_deg"]
     assert Criterion("events.burn.constraints.sun_angle.margin_deg", 0.0).met(sample) == (margin >= 0.0)
     assert Criterion("events.burn.constraints.visibility.margin_deg", -90.0).met(sample)
+
+
+def test_a_stop_not_reached_is_reported_and_the_run_goes_on(tmp_path):
+    """A verification to a closest approach below the surface meets the impact first: reported."""
+    text = """
+mission "plunge" {
+  epoch 1973-06-10T12:15:00 UTC
+}
+spacecraft sc {
+  mass 333.39 kg
+  engine midcourse { isp 226 s; flow 0.02404 kg/s -> 0.01202 kg/s over 900 s }
+}
+initial injection at T0 {
+  state keplerian ICRF Earth { a 200000 km; e 0.99; i 28.5 deg; nu 180 deg }
+}
+maneuver burn at T0 + 30 min { dv [1, 0, 0] m/s; engine midcourse; verify { stop closest_approach; body Earth } }
+terminate at T0 + 1 h
+"""
+    summary = _run(tmp_path, text)
+    v = next(e for e in summary["events"] if e["name"] == "burn")["verification"]
+    assert summary["status"] == "ok" and "impact on Earth" in v["stop_failure"]
+    assert "closest_approach" not in v and v["burn_s"] > 0

@@ -12,7 +12,9 @@ Each plot is made when its data exist:
   and the Monte Carlo points (OUT/samples.duckdb);
 - `sigma_<vehicle>`: the 1σ position and velocity knowledge against time (covariance mode);
 - `dv_histogram`: the ΔV of each maneuver over the Monte Carlo samples (OUT/samples.duckdb);
-- `residuals`: measurement residuals with ±3σ bands, per measurement kind.
+- `residuals`: measurement residuals with ±3σ bands, per measurement kind;
+- `orbit_<body>` and `verification_<event>`: the final orbit in its plane and the burn
+  verifications (interpreter/output/mission_plots.py).
 """
 
 from __future__ import annotations

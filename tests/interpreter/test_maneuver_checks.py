@@ -204,6 +204,7 @@ def raeb(tmp_path_factory):
     return json.loads((out / "summary.json").read_text()), out
 
 
+@pytest.mark.slow  # RAE-B end to end with its plots: about 35 s
 def test_raeb_verifies_mc1_to_closest_approach_and_the_trim_burns_at_burnout(raeb):
     summary, _ = raeb
     events = {e["name"]: e for e in summary["events"]}
@@ -219,6 +220,7 @@ def test_raeb_verifies_mc1_to_closest_approach_and_the_trim_burns_at_burnout(rae
     assert "constraints" not in events["dispersion"]  # an injection error is no burn of the vehicle
 
 
+@pytest.mark.slow
 def test_raeb_plots_the_final_orbit_with_labels_apart_and_reports_its_elements(raeb):
     summary, out = raeb
     plots = {p.stem for p in (out / "plots").glob("*.png")}

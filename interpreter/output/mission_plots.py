@@ -56,6 +56,13 @@ def element_rows(el: dict[str, Any], body: str) -> list[tuple[str, str]]:
             ("period", f"{p / 3600.0:.4f} h ({p / 60.0:,.2f} min)"), ("frame", str(el.get("frame", "")))]
 
 
+def orbit_summary(el: dict[str, Any], body: str) -> str:
+    """One line of the final elements: a, e, i, rp, ra, period."""
+    ra = el.get("ra_km")
+    return (f"a {el['a_km']:,.1f} km, e {el['e']:.5f}, i {el['i_deg']:.3f}°, rp {el['rp_km']:,.1f} km, "
+            f"ra {'—' if ra is None else f'{ra:,.1f} km'}, period {period_s(el, body) / 3600.0:.3f} h")
+
+
 def _relative_path(run: Run, body: str) -> tuple[np.ndarray, np.ndarray] | None:
     """Epochs and positions of the main vehicle's smooth path relative to `body` (km, ICRF)."""
     track = run.tracks.get(str(run.primary))

@@ -252,7 +252,14 @@ def trajectory_plots(run: Run) -> list[Plot]:
         if primary in rel:
             records = rel[primary][1]
             events = _event_points(run, primary, records, np.linalg.norm(records, axis=1) <= reach[body])
-        out.append(_trajectory(run, body, {v: r[0] for v, r in rel.items()}, {}, events))
+        plot = _trajectory(run, body, {v: r[0] for v, r in rel.items()}, {}, events)
+        from mis.interpreter.output.mission_plots import final_orbit, orbit_summary
+
+        found = final_orbit(run)
+        if found is not None and found[0] == body:  # the orbit the run ends in, in numbers
+            title = plot.figure.get_suptitle()
+            plot.figure.suptitle(f"{title}\nfinal orbit: {orbit_summary(*reversed(found))}", fontsize="medium")
+        out.append(plot)
     return out
 
 

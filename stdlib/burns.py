@@ -209,24 +209,27 @@ def finite_burn(accel: Accel, t0: float, x0, m0: float, engine: Engine, directio
                 rtol: float = 1e-12, atol: float = 1e-12, samples: np.ndarray | None = None) -> BurnResult:
     """Integrate a burn of `duration` s from (t0, x0, m0) along the fixed inertial `direction`:
     r'' = accel(t, r) + T(tau)/m u, m' = -mdot(tau), tau = t - t0 (MAESTRO IBURN = 1). `samples`:
-    times since ignition (increasing, from 0, ending at `duration`) of a history to keep."""
+    times since ignition (increasing, from 0, ending at `duration`) of a history to keep.
+
+    The integration runs in tau, not in ET: an ET near 1e9 s is resolved to 1e-7 s, which would
+    put a relative error of 1e-7 s / duration on a short burn's fuel and ΔV (6e-5 for 2 ms)."""
     u = np.asarray(direction, float) / np.linalg.norm(direction)
 
-    def rhs(t: float, y: np.ndarray) -> np.ndarray:
-        tau = t - t0
-        return np.concatenate([y[3:6], accel(t, y[:3]) + engine.thrust(tau) / y[6] * u, [-engine.flow(tau)]])
+    def rhs(tau: float, y: np.ndarray) -> np.ndarray:
+        return np.concatenate([y[3:6], accel(t0 + tau, y[:3]) + engine.thrust(tau) / y[6] * u,
+                               [-engine.flow(tau)]])
 
     fuel = engine.fuel(duration)
     if fuel >= m0:
         raise ValueError(f"a {duration} s burn needs {fuel} kg, more than the mass {m0} kg")
     y0 = np.concatenate([np.asarray(x0, float), [m0]])
     if samples is None:
-        y1 = _integrate(rhs, t0, y0, t0 + duration, rtol, atol)
+        y1 = _integrate(rhs, 0.0, y0, duration, rtol, atol)
         return BurnResult(t0, t0 + duration, y1[:6], float(y1[6]), fuel, engine.dv(m0, duration), u)
-    t_eval = t0 + np.asarray(samples, float)
-    ys = _integrate(rhs, t0, y0, t0 + duration, rtol, atol, t_eval)
+    taus = np.asarray(samples, float)
+    ys = _integrate(rhs, 0.0, y0, duration, rtol, atol, taus)
     return BurnResult(t0, t0 + duration, ys[:6, -1], float(ys[6, -1]), fuel, engine.dv(m0, duration), u,
-                      (t_eval, ys[:6], ys[6]))
+                      (t0 + taus, ys[:6], ys[6]))
 
 
 @dataclass(frozen=True)

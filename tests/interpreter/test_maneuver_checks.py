@@ -311,3 +311,27 @@ terminate at T0 + 1 h
     v = next(e for e in summary["events"] if e["name"] == "burn")["verification"]
     assert summary["status"] == "ok" and "impact on Earth" in v["stop_failure"]
     assert "closest_approach" not in v and v["burn_s"] > 0
+
+
+def test_a_burn_too_short_to_matter_arrives_where_the_impulse_does(tmp_path):
+    """Truth: as the thrust grows at a fixed ΔV the finite burn tends to the impulse (stdlib/burns.py),
+    so the two closest approaches of the verification meet; with RAE-B's engine they part. (A 2 ms
+    burn integrated in ET, resolved to 1e-7 s, missed by 0.25 s at perigee: it is integrated in the
+    time since ignition.)"""
+    text = EARTH_ORBIT.replace(
+        "engine midcourse { isp 226 s; flow 0.02404 kg/s -> 0.01202 kg/s over 900 s }",
+        "engine midcourse { isp 226 s; flow 0.02404 kg/s -> 0.01202 kg/s over 900 s }\n"
+        "  engine huge { isp 226 s; flow 2000 kg/s }").replace(
+        "maneuver kick at T0 + 6 h { dv [1, 0, 0] m/s }",
+        "maneuver short at T0 + 6 h { dv [20, -10, 5] m/s; engine huge; verify { body Earth } }\n"
+        "maneuver long at T0 + 7 h { dv [20, -10, 5] m/s; engine midcourse; verify { body Earth } }")
+    summary = _run(tmp_path, text)
+    events = {e["name"]: e for e in summary["events"]}
+    short, long = events["short"]["verification"], events["long"]["verification"]
+    assert short["stop"] == "closest_approach" and short["burn_s"] < 0.01
+    d = short["finite_minus_impulsive"]
+    assert abs(d["dt_s"]) < 1e-2 and abs(d["dr_km"]) < 1e-3 and abs(d["di_deg"]) < 1e-6
+    assert long["burn_s"] > 100 and abs(long["finite_minus_impulsive"]["dr_km"]) > 100 * abs(d["dr_km"])
+    # to first order the miss of the finite burn grows with its duration (the ΔV's centre moves by t_b/2)
+    ratio = short["burn_s"] / long["burn_s"]
+    assert abs(d["dt_s"]) < 10 * ratio * abs(long["finite_minus_impulsive"]["dt_s"])

@@ -14,6 +14,8 @@ Each plot is made when its data exist:
 - `dv_histogram`: the ΔV of each maneuver over the Monte Carlo samples (OUT/samples.duckdb);
 - `residuals`: measurement residuals with ±3σ bands, per measurement kind;
 - `scan_*`: a scan's outputs against its variables, and their contour maps (scan_plots.py).
+- `orbit_<body>` and `verification_<event>`: the final orbit in its plane and the burn
+  verifications (interpreter/output/mission_plots.py).
 """
 
 from __future__ import annotations
@@ -70,12 +72,19 @@ def _figure(ncols: int = 1, nrows: int = 1, **kw: Any) -> tuple[Any, Any]:
 
 
 def _km(ax: Any) -> None:
-    """Whole kilometres with thousands separators, few enough ticks not to collide."""
+    """Whole kilometres with thousands separators, few enough ticks not to collide; an axis that
+    reaches 200,000 km writes its ticks in thousands ("150k"), which a narrow panel has room for."""
     from matplotlib.ticker import FuncFormatter, MaxNLocator
+
+    def formatter(axis: Any) -> FuncFormatter:
+        def text(v: float, _: Any) -> str:
+            big = max(abs(x) for x in axis.get_view_interval()) >= 2e5
+            return f"{v / 1e3:,.0f}k" if big and v != 0 else f"{v:,.0f}"
+        return FuncFormatter(text)
 
     for axis in (ax.xaxis, ax.yaxis):
         axis.set_major_locator(MaxNLocator(6))
-        axis.set_major_formatter(FuncFormatter(lambda v, _: f"{v:,.0f}"))
+        axis.set_major_formatter(formatter(axis))
 
 
 def _legend(ax: Any, **kw: Any) -> None:
@@ -124,6 +133,7 @@ def _trajectory(run: Run, body: str, tracks: dict[str, np.ndarray], others: dict
     extent = max((float(np.nanmax(np.abs(p))) for p in tracks.values() if np.isfinite(p).any()), default=0.0)
     scale, unit = (1e6, "10⁶ km") if extent > 2e6 else (1.0, "km")  # interplanetary: millions of km
     radius = (BODIES[body].radius if body in BODIES else 0.0) / scale
+    labels: list[Any] = []
     for ax, (i, j, a, b) in zip(axes, [(0, 1, "X", "Y"), (0, 2, "X", "Z")], strict=True):
         ax.add_patch(Circle((0, 0), radius, color=BODY_COLORS.get(body, "0.3"), alpha=0.4, zorder=0,
                             label=f"{body} (to scale)"))
@@ -139,8 +149,9 @@ def _trajectory(run: Run, body: str, tracks: dict[str, np.ndarray], others: dict
             burn = e.get("dv_m_s") is not None
             ax.plot([p[i] / scale], [p[j] / scale], "^" if burn else "o", color="tab:red" if burn else "k",
                     markersize=6, gid=f"event:{e['name']}")
-            ax.annotate(e["name"], (p[i] / scale, p[j] / scale), textcoords="offset points", xytext=(4, 4),
-                        fontsize="small")
+        labels += [ax.annotate(text, (p[i] / scale, p[j] / scale), textcoords="offset points", xytext=(4, 4),
+                               fontsize="small")
+                   for text, p in _event_labels(events, i, j, 0.08 * max(extent, radius * scale))]
         ax.set_xlabel(f"{a} ({unit}, ICRF axes)")
         ax.set_ylabel(f"{b} ({unit}, ICRF axes)")
         ax.set_aspect("equal", adjustable="datalim")
@@ -148,11 +159,53 @@ def _trajectory(run: Run, body: str, tracks: dict[str, np.ndarray], others: dict
         _km(ax)
     _legend(axes[0], loc="best")
     fig.suptitle(f"{run.summary.get('scenario', '')}: {', '.join(tracks)}, {body}-centred")
+    _declutter(fig, labels)  # on the finished figure, as it will be laid out
     near = f"{body} (within {BODY_RANGE:g} spheres of influence)"
     what = "the run's centre" if body == run.center else near
     return Plot(f"trajectory_{body.lower()}", f"Trajectory, {body}-centred",
                 f"The trajectory relative to {what}, projected on the ICRF X–Y and X–Z planes; "
                 "events marked (triangles: maneuvers).", fig)
+
+
+def _event_labels(events: list[tuple[dict[str, Any], np.ndarray]], i: int, j: int, near: float,
+                  ) -> list[tuple[str, np.ndarray]]:
+    """One label per group of events drawn within `near` (km) of each other in the (i, j)
+    projection, so that names never print over one another: a lone name, two names, or the first
+    and last of a run of events (the lunar orbit's events at the scale of the approach)."""
+    groups: list[list[tuple[dict[str, Any], np.ndarray]]] = []
+    for e, p in events:
+        home = next((g for g in groups if math.hypot(g[0][1][i] - p[i], g[0][1][j] - p[j]) < near), None)
+        if home is None:
+            groups.append([(e, p)])
+        else:
+            home.append((e, p))
+    out = []
+    for g in groups:
+        names = [e["name"] for e, _ in g]
+        text = ", ".join(names) if len(names) <= 2 else f"{names[0]} … {names[-1]} ({len(names)} events)"
+        out.append((text, g[0][1]))
+    return out
+
+
+def _declutter(fig: Any, labels: list[Any], steps: list[tuple[float, float]] | None = None) -> None:
+    """Move each label by its step (in its own text coordinates; default 11 points down) until its
+    box overlaps no label placed before it, on the figure as laid out."""
+    if len(labels) < 2:
+        return
+    from matplotlib.text import Text
+
+    renderer = fig.canvas.get_renderer()
+    fig.canvas.draw()
+    placed: list[Any] = []
+    for k, label in enumerate(labels):
+        dx, dy = (0.0, -11.0) if steps is None else steps[k]
+        for _ in range(40):
+            box = Text.get_window_extent(label, renderer)  # the text, not its leader line
+            if not any(box.overlaps(other) for other in placed):  # `placed` holds padded boxes
+                break
+            x, y = label.xyann
+            label.xyann = (x + dx, y + dy)
+        placed.append(Text.get_window_extent(label, renderer).expanded(1.02, 1.5))  # room for a re-layout
 
 
 def _relative(run: Run, vehicle: str, body: str) -> tuple[np.ndarray, np.ndarray] | None:
@@ -200,7 +253,14 @@ def trajectory_plots(run: Run) -> list[Plot]:
         if primary in rel:
             records = rel[primary][1]
             events = _event_points(run, primary, records, np.linalg.norm(records, axis=1) <= reach[body])
-        out.append(_trajectory(run, body, {v: r[0] for v, r in rel.items()}, {}, events))
+        plot = _trajectory(run, body, {v: r[0] for v, r in rel.items()}, {}, events)
+        from mis.interpreter.output.mission_plots import final_orbit, orbit_summary
+
+        found = final_orbit(run)
+        if found is not None and found[0] == body:  # the orbit the run ends in, in numbers
+            title = plot.figure.get_suptitle()
+            plot.figure.suptitle(f"{title}\nfinal orbit: {orbit_summary(*reversed(found))}", fontsize="medium")
+        out.append(plot)
     return out
 
 
@@ -430,10 +490,10 @@ def figures(run: Run) -> list[Plot]:
         out.append(dv_histogram_plot(run, dvs))
     if any(run.residuals.values()):
         out.append(residual_plot(run))
+    from mis.interpreter.output import mission_plots  # the final orbit, burn verifications
     from mis.interpreter.output.scan_plots import scan_plots
 
-    out.extend(scan_plots(run))
-    return out
+    return out + mission_plots.figures(run) + scan_plots(run)
 
 
 def write(run: Run, folder: Path, formats: tuple[str, ...] = FORMATS,

@@ -296,8 +296,9 @@ class _Build(Transformer):
         return Timing("at", ch[1], _meta_span(meta))
 
     def schedule(self, meta, ch):
-        kw, name, window, block = ch
-        return Item("schedule", "measure", token_span(kw), str(name), token_span(name), window, block, _meta_span(meta))
+        kw, name, *window, block = ch  # no window: a schedule read from a file (`file "x.tdm"`)
+        return Item("schedule", "measure", token_span(kw), str(name), token_span(name), window[0] if window else None, block,
+                    _meta_span(meta))
 
     def at(self, meta, ch):
         return Timing("at", ch[1], _meta_span(meta))

@@ -40,6 +40,7 @@ class Mode(str, Enum):
     simulate = "simulate"
     montecarlo = "montecarlo"
     consistency = "consistency"
+    od = "od"
 
 
 class Format(str, Enum):

@@ -58,6 +58,8 @@ def _measurements(s: Scenario, graph: EventGraph) -> list[Diagnostic]:
 
 def _window_count(sched: Schedule, graph: EventGraph) -> float | None:
     w = sched.window
+    if w is None:  # a `file` schedule: its observations are counted by the file's size limit
+        return None
     if w.times is not None:
         return len(w.times)
     start, stop = _static_time(w.start, graph), _static_time(w.stop, graph)

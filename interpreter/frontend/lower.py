@@ -359,7 +359,8 @@ class Lowering:
             elif item.category == "schedule":
                 path = ("schedules", len(out.setdefault("schedules", [])))
                 data = self.model(Schedule, [st.Name(item.name, item.name_span)], [], self._statements(item), path, item.span)
-                data["window"] = self.window(item.timing, path + ("window",))
+                if item.timing is not None:  # none: the epochs come from the schedule's `file`
+                    data["window"] = self.window(item.timing, path + ("window",))
                 out["schedules"].append(data)
             else:
                 out.setdefault("events", []).append(self.event(item, len(out.get("events", [])), names))

@@ -13,6 +13,7 @@ from mis.interpreter.frontend import guards, physical
 from mis.interpreter.frontend.files import FilePolicy, FileRefused, read_regular
 from mis.interpreter.frontend.graph import EventGraph, build
 from mis.interpreter.frontend.load import Loaded, load_json, load_text
+from mis.interpreter.frontend import tdm_data
 from mis.interpreter.frontend.opm_state import resolve
 from mis.interpreter.frontend.overrides import Applied, apply
 
@@ -84,7 +85,10 @@ def finish(source: Source, loaded: Loaded, policy: FilePolicy | None = None) -> 
     diags = list(loaded.diagnostics)
     graph = None
     if loaded.scenario is not None:
-        scenario, found = resolve(loaded.scenario, policy or FilePolicy.for_scenario(source.path))
+        policy = policy or FilePolicy.for_scenario(source.path)
+        scenario, found = resolve(loaded.scenario, policy)
+        scenario, tracking = tdm_data.resolve(scenario, policy)  # `measure NAME { file "x.tdm" }`
+        found = [*found, *tracking]
         if found or scenario is not loaded.scenario:
             loaded = Loaded(scenario, [*loaded.diagnostics, *found], loaded.document)
             diags.extend(found)

@@ -127,9 +127,13 @@ class Planned:
     plugin: Any = field(compare=False)
 
 
-def epochs(sched: Schedule, graph: EventGraph) -> list[float]:
-    """The epochs of a schedule's window (its times must be known before the run)."""
+def epochs(sched: Schedule, graph: EventGraph, index: int = 0) -> list[float]:
+    """The epochs of a schedule's window (its times must be known before the run); of a `file`
+    schedule, the epochs at which the file has its measurement number `index`."""
     w = sched.window
+    if w is None:
+        m = sched.measurements[index]
+        return [t.et for t in sched.tracking if t.kind == m.plugin and t.station == getattr(m, "station", None)]
     if w.times is not None:
         found = [graph.static_time(t) for t in w.times]
     else:
@@ -148,23 +152,27 @@ def epochs(sched: Schedule, graph: EventGraph) -> list[float]:
 def plan(s: Scenario, graph: EventGraph, env: Environment,
          schedules: list[Schedule] | None = None) -> list[Planned]:
     """The measurements of `schedules` (default: the main vehicle's) in time order."""
-    stations = {st.name: st for st in s.stations}
-    stars = {st.name: star_direction(st.ra, st.dec) for st in s.stars}
     out: list[Planned] = []
     for sched in main_schedules(s) if schedules is None else schedules:
-        times = epochs(sched, graph)
-        for i, m in enumerate(sched.measurements):
-            refs: dict[str, Any] = {}
-            if hasattr(m, "station"):
-                st = stations[m.station]
-                model = GeocentricStation() if st.geocentric else GeodeticStation(st.lat, st.lon, st.alt)
-                refs["station"] = GroundSite(st.name, model, st.min_elevation)
-            if getattr(m, "star", None) is not None:
-                refs["star"] = stars[m.star]
-            ident = measurement_id(sched, i)
-            plugin = catalog.load(catalog.spec("measurement", m.plugin))(m, env, refs, ident)
-            out.extend(Planned(t, i, sched.name, ident, plugin) for t in times)
+        for i in range(len(sched.measurements)):
+            plugin = instrument(s, sched, i, env)
+            out.extend(Planned(t, i, sched.name, plugin.ident, plugin) for t in epochs(sched, graph, i))
     return sorted(out)
+
+
+def instrument(s: Scenario, sched: Schedule, i: int, env: Environment) -> Any:
+    """The measurement-type plugin (stdlib/observations.py) of a schedule's measurement number i,
+    with its station or star."""
+    m = sched.measurements[i]
+    refs: dict[str, Any] = {}
+    if hasattr(m, "station"):
+        st = next(st for st in s.stations if st.name == m.station)
+        model = GeocentricStation() if st.geocentric else GeodeticStation(st.lat, st.lon, st.alt)
+        refs["station"] = GroundSite(st.name, model, st.min_elevation)
+    if getattr(m, "star", None) is not None:
+        star = next(st for st in s.stars if st.name == m.star)
+        refs["star"] = star_direction(star.ra, star.dec)
+    return catalog.load(catalog.spec("measurement", m.plugin))(m, env, refs, measurement_id(sched, i))
 
 
 # ---- the layer -----------------------------------------------------------------------------------

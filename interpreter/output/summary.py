@@ -45,6 +45,8 @@ class SummaryRecorder(QuietRecorder):
             summary["navigation"] = result.navigation
         if getattr(result, "simulation", None) is not None:
             summary["simulation"] = result.simulation
+        if getattr(result, "od", None) is not None:
+            summary["od"] = result.od
         if getattr(result, "montecarlo", None) is not None:
             summary["montecarlo"] = result.montecarlo
         if getattr(result, "consistency", None) is not None:

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
-from mis.interpreter.run.modes import CovarianceMode, NominalMode, SampleMode
+from mis.interpreter.run.modes import CovarianceMode, NominalMode, OdMode, SampleMode
 from mis.interpreter.run.context import Failure, RunContext, Vehicle
 from mis.interpreter.navigation.generalized import ActualLayer
 from mis.interpreter.frontend.graph import EventGraph, build
@@ -97,21 +97,40 @@ def run(s: Scenario, mode: str, out: Path | None, recorders: list[Recorder] | No
 
 
 def strategy(mode: str, ctx: RunContext, seed: int, index: int) -> NominalMode:
-    """The layers a run in `mode` carries (run/modes.py): a covariance layer in covariance and
-    simulate modes (with the generalized covariance's actual moments when covariance mode has a
-    `world actual`, STEAP ch. 8), and in simulate mode one sample of the actual world."""
+    """The layers a run in `mode` carries (run/modes.py), by the mode's builder in STRATEGIES."""
+    return STRATEGIES.get(mode, _nominal)(ctx, seed, index)
+
+
+def _nominal(ctx: RunContext, seed: int, index: int) -> NominalMode:
+    return NominalMode()
+
+
+def _covariance(ctx: RunContext, seed: int, index: int) -> NominalMode:
+    """A covariance layer, with the generalized covariance's actual moments when the scenario has
+    a `world actual` (STEAP ch. 8)."""
+    s = ctx.scenario
+    nav = CovarianceLayer(s, ctx.graph, ctx.env, ctx.make_propagator)
+    if actual_world(s) is not None:
+        nav.actual = ActualLayer(nav, s, ctx.env)
+    return CovarianceMode(nav)
+
+
+def _simulate(ctx: RunContext, seed: int, index: int) -> NominalMode:
+    """A covariance layer and one sample of the actual world, drawn from default_rng([seed, index])."""
     s, env, make = ctx.scenario, ctx.env, ctx.make_propagator
-    if mode not in ("covariance", "simulate"):
-        return NominalMode()
     nav = CovarianceLayer(s, ctx.graph, env, make)
-    if mode == "covariance":
-        if actual_world(s) is not None:
-            nav.actual = ActualLayer(nav, s, env)
-        return CovarianceMode(nav)
     ctx.seed, ctx.sample_index = seed, index
     actual_env = actual_environment(s, env)
     return SampleMode(nav, SampleLayer(nav, np.random.default_rng([seed, index]), make(actual_env),
                                        actual_world(s), make_propagator=make, actual_env=actual_env))
+
+
+def _od(ctx: RunContext, seed: int, index: int) -> NominalMode:
+    """The estimation problem of the scenario's tracking data (interpreter/navigation/od.py)."""
+    return OdMode(ctx)
+
+
+STRATEGIES = {"nominal": _nominal, "covariance": _covariance, "simulate": _simulate, "od": _od}
 
 
 def run_montecarlo(s: Scenario, out: Path, *, samples: int, seed: int, workers: int | None = None,

@@ -6,6 +6,8 @@ each layer does at the points every handler shares (DESIGN-NOTES: a mode is a ch
   `world actual` the generalized covariance's actual moments).
 - `SampleMode` (SIMUL, one sample of a Monte Carlo): plus the sample layer, an actual world
   flown against the filter's estimate.
+- `OdMode` (orbit determination): the nominal flown from the state estimated, at the initial
+  event, from the scenario's tracking data (interpreter/navigation/od.py).
 
 Handlers ask the strategy (`ctx.strategy`) instead of testing which layers are set: the state a
 guidance law acts on, what onboard sensors see, what an impulse does to the other layers, what
@@ -68,9 +70,16 @@ class NominalMode:
     def actual_propagator(self, propagator: Any) -> Any:
         return propagator
 
+    od: dict[str, Any] | None = None  # the `od` block of summary.json (od mode)
+
     def start(self, et: float, x: np.ndarray, p0: np.ndarray) -> dict[str, Any]:
         """An initial state with a covariance: start the layers; what the event reports of them."""
         return {}
+
+    def initial(self, et: float, x: np.ndarray, p0: np.ndarray | None) -> tuple[np.ndarray, dict[str, Any]]:
+        """The state an initial event starts the run from (x as written, or od mode's estimate from
+        it), and what the event reports of the layers."""
+        return x, ({} if p0 is None else self.start(et, x, p0))
 
     def impulse(self, dv: np.ndarray) -> dict[str, Any]:
         """A commanded impulse dv on the nominal: what it does to the other layers, and their report."""
@@ -237,3 +246,42 @@ class SampleMode(CovarianceMode):
                 "dv_nav_error_m_s": float(np.linalg.norm(sg.dv_nav_error) * 1e3),
                 "target_errors": {grp: {n: float(val) for n, val in zip(names, vec, strict=True)}
                                   for grp, vec in (("nav", sg.eps_nav), ("ex", sg.eps_ex), ("tot", sg.eps_tot))}}
+
+
+class OdMode(NominalMode):
+    """Orbit determination mode: at the initial event, the batch estimate from the tracking data
+    (its a priori the event's state and covariance) replaces the state; the run flies on from it."""
+
+    name = "od"
+
+    def __init__(self, ctx: Any):
+        from mis.interpreter.navigation.od import OdLayer
+
+        self.ctx = ctx
+        self.layer = OdLayer(ctx)
+        self.od = None
+
+    def initial(self, et: float, x: np.ndarray, p0: np.ndarray | None) -> tuple[np.ndarray, dict[str, Any]]:
+        from mis.interpreter.navigation import od
+        from mis.interpreter.run.context import Failure
+        from mis.stdlib.orbit_determination import OdError
+
+        name = self.ctx.vehicle.name
+        problem = self.layer.check_arc(et)
+        if problem is not None or p0 is None:
+            raise Failure(problem or "od mode needs the a-priori covariance of the initial state", et, name)
+        try:
+            result, self.od = od.estimate(self.layer, et, x, p0)
+        except OdError as e:
+            raise Failure(f"orbit determination: {e}", et, name) from None
+        for rec in od.residual_records(self.layer.problem(et, x, p0), result):
+            for r in getattr(self.ctx, "recorders", ()):
+                r.residual(rec["site"], rec)
+        sigma = self.od["covariance"]["sigma_total"]
+        return result.z[:6].copy(), {"od": {
+            "converged": result.converged, "iterations": len(result.history),
+            "correction_km": float(np.linalg.norm(result.z[:3] - x[:3])),
+            "correction_m_s": float(np.linalg.norm(result.z[3:6] - x[3:6]) * 1e3),
+            "sigma_r_km": float(np.sqrt(sum(sigma[n] ** 2 for n in ("x", "y", "z")))),
+            "sigma_v_m_s": float(np.sqrt(sum(sigma[n] ** 2 for n in ("vx", "vy", "vz"))) * 1e3),
+            "edited": self.od["edited_count"]}}

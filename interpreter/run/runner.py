@@ -21,6 +21,7 @@ import numpy as np
 from mis.interpreter.run.context import Failure, RunContext, Vehicle, vehicle_elements
 from mis.grammar.diagnostics import Diagnostic
 from mis.interpreter.navigation.generalized import refusals
+from mis.interpreter.navigation.od import refusals as od_refusals
 from mis.interpreter.frontend.graph import EventGraph, Node
 from mis.interpreter.frontend.model.kinds import EVENT_KINDS, MODES, STATISTICAL
 from mis.interpreter.run.handlers import HANDLERS
@@ -58,6 +59,7 @@ class RunResult:
     failure: dict[str, Any] | None = None
     navigation: dict[str, Any] | None = None  # covariance mode: the measurements processed
     simulation: dict[str, Any] | None = None  # simulate mode: the sample's consistency and errors
+    od: dict[str, Any] | None = None  # od mode: the estimate from the tracking data
     montecarlo: dict[str, Any] | None = None  # montecarlo mode: the statistics of the samples
     warnings: list[dict[str, Any]] = field(default_factory=list)  # {"message", "et", "utc"}: results to heed
     consistency: dict[str, Any] | None = None  # consistency mode: covariance mode against the samples
@@ -75,6 +77,7 @@ def unsupported(s: Scenario, mode: str) -> list[Diagnostic]:
                 out.append(Diagnostic(f"{mode} mode needs the initial covariance of '{e.name}' "
                                       "(covariance diag(...))", e.span_of(), code="unsupported"))
     out.extend(refusals(s, mode))
+    out.extend(od_refusals(s, mode))
     return out
 
 
@@ -361,6 +364,7 @@ class Runner:
                     "et": v.et, "utc": et_to_iso(v.et), "assumed": nav.state_sigmas(),
                     "actual": nav.actual.sigmas()}
         if v.x is not None:
+            self.result.od = self.ctx.strategy.od
             self.result.simulation = self.ctx.strategy.summary(self.ctx, v)
             if self.result.simulation is not None:
                 self._flag_divergence(self.result.simulation.get("divergence"))

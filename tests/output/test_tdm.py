@@ -1,5 +1,5 @@
-"""The TDM writer (interpreter/output/tdm.py) read back by a KVN reader written here from CCSDS
-503.0-B-2 (not from the writer) and by ccsds-ndm-py's reader with its validation: on records
+"""The TDM writer (interpreter/output/tdm.py) read back by mis's KVN reader (stdlib/tdm.py, written
+from CCSDS 503.0-B-2, not from the writer) and by ccsds-ndm-py's reader with its validation: on records
 given here, and end to end on the OUT/tracking.tdm of a simulate run, whose values must be the
 observations the run's /residual records carry (residual = observed - predicted)."""
 
@@ -9,6 +9,7 @@ import ccsds_ndm
 import pytest
 
 from mis.interpreter.output.tdm import tdm_message
+from mis.stdlib.tdm import read_tdm
 from mis.stdlib.timescales import to_et
 
 T0 = to_et("2026-02-28T17:00:00")
@@ -21,33 +22,12 @@ RECORDS = [
 
 
 def parse_tdm(text: str) -> tuple[dict[str, str], list[tuple[dict[str, str], list[tuple[str, str, float]]]]]:
-    """Header; segments of META_START..META_STOP and DATA_START..DATA_STOP (`KEYWORD = epoch value`)."""
-    lines = [ln.strip() for ln in text.splitlines() if ln.strip() and not ln.strip().startswith("COMMENT")]
-    key, _, version = lines[0].partition("=")
-    assert key.strip() == "CCSDS_TDM_VERS" and version.strip() in ("1.0", "2.0")
-    header, i = {}, 1
-    while lines[i] != "META_START":
-        k, _, v = lines[i].partition("=")
-        header[k.strip()] = v.strip()
-        i += 1
-    segments = []
-    while i < len(lines):
-        assert lines[i] == "META_START"
-        meta, i = {}, i + 1
-        while lines[i] != "META_STOP":
-            k, _, v = lines[i].partition("=")
-            meta[k.strip()] = v.strip()
-            i += 1
-        assert lines[i + 1] == "DATA_START"
-        data, i = [], i + 2
-        while lines[i] != "DATA_STOP":
-            k, _, v = lines[i].partition("=")
-            epoch, value = v.split()
-            data.append((k.strip(), epoch, float(value)))
-            i += 1
-        segments.append((meta, data))
-        i += 1
-    return header, segments
+    """Header; segments of metadata and data lines (`KEYWORD = epoch value`), by the product's
+    reader (stdlib/tdm.py, written from CCSDS 503.0-B-2)."""
+    message = read_tdm(text)
+    assert message.version in ("1.0", "2.0")
+    return message.header, [(seg.meta, [(d.keyword, d.epoch, d.value) for d in seg.data])
+                            for seg in message.segments]
 
 
 def test_tdm_round_trips_per_station_with_range_and_doppler():

@@ -15,7 +15,7 @@ from dataclasses import dataclass
 from importlib import import_module
 from typing import Any
 
-MODES = ("nominal", "covariance", "simulate", "montecarlo")
+MODES = ("nominal", "covariance", "simulate", "montecarlo", "od")
 STATISTICAL = ("covariance", "simulate", "montecarlo")  # the modes with a covariance
 
 

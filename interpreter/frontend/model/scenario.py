@@ -9,7 +9,7 @@ from __future__ import annotations
 import math
 from typing import Annotated, Any, ClassVar, Literal, Union
 
-from pydantic import Field, ValidationInfo, field_validator, model_validator
+from pydantic import Field, PrivateAttr, ValidationInfo, field_validator, model_validator
 
 from mis.interpreter.frontend import plugins
 from mis.stdlib import catalog
@@ -97,7 +97,7 @@ class Mission(MisModel):
     estimator: EstimatorSpec = Field(  # type: ignore[valid-type]
         default_factory=lambda: plugins.params_model("estimator", "kalman")(plugin="kalman"),
         description="The estimator of covariance and simulation modes, e.g. `estimator kalman`.")
-    mode: Literal["nominal", "covariance", "simulate", "montecarlo"] = Field(
+    mode: Literal["nominal", "covariance", "simulate", "montecarlo", "od"] = Field(
         "nominal", description="The default run mode (`mis run --mode` overrides it).")
     max_duration: Duration = Field(
         1000 * 86400.0, gt=0, description="The longest a run may go looking for a geometric event.")
@@ -327,18 +327,40 @@ MeasurementSpec = _plugin("measurement")
 
 
 class Schedule(MisModel):
-    """A measurement schedule: `measure NAME from T to T every DT { TYPE STATION {..} ... }`."""
+    """A measurement schedule: `measure NAME from T to T every DT { TYPE STATION {..} ... }`, or
+    `measure NAME { file "pass1.tdm"; TYPE STATION {..} ... }`: the observations of a CCSDS TDM
+    (interpreter/frontend/tdm_data.py), at the epochs the file gives."""
 
     positional: ClassVar = ("name",)
     plugin_lists: ClassVar = {"measurements": "measurement"}
     name: Name
-    window: Window
+    window: Window | None = Field(None, description="When it measures (none with `file`: the TDM's epochs).")
+    file: str | None = Field(None, min_length=1, description="A CCSDS TDM (KVN) whose observations this "
+                             "schedule holds, relative to the scenario's folder; its participants are the "
+                             "declared stations its measurements name.")
     vehicle: FlyingRef | None = Field(
         None, description="The vehicle measured (default: the only spacecraft): a spacecraft, or a released "
         "probe (a main probe's name; a `mini` probe's name for all three miniprobes, or NAME_1..NAME_3), "
         "measured along the probe's flight from its release to its stop (covariance mode).")
     measurements: list[MeasurementSpec] = Field(  # type: ignore[valid-type]
         default_factory=list, description="The measurement types, each with its station or sensor.")
+    edit_sigma: float | None = Field(None, gt=0, description="Orbit determination (`--mode od`): a "
+                                     "residual beyond this many sigma is edited out of the batch.")
+
+    # the observations of `file` (interpreter/frontend/tdm_data.py): Tracked(et, kind, station, value, line)
+    _tracking: tuple = PrivateAttr(default=())
+
+    @property
+    def tracking(self) -> tuple:
+        """The observations read from `file`, in time order (empty for a window schedule)."""
+        return self._tracking
+
+    @model_validator(mode="after")
+    def _one_source(self) -> Schedule:
+        if (self.window is None) == (self.file is None):
+            raise ValueError(f"schedule '{self.name}': give either a window (`from T to T every DT`, `at [..]`) "
+                             "or a `file \"x.tdm\"` statement, not both or neither")
+        return self
 
 
 class Criterion(MisModel):

@@ -79,11 +79,12 @@ def handle_initial(ctx: RunContext, node: Node) -> dict[str, Any]:
     v.x = initial_state(ctx, e, v.et)
     if e.mass is not None:
         v.mass = e.mass
+    p0 = np.array(e.covariance.matrix()) if e.covariance is not None else None
+    v.x, layers = ctx.strategy.initial(v.et, v.x, p0)  # od mode: the estimate from the tracking data
     out: dict[str, Any] = {"mass_kg": v.mass, "elements": vehicle_elements(ctx, v)}
     if solved is not None:
         out.update(solved.record)
-    if e.covariance is not None:
-        out.update(ctx.strategy.start(v.et, v.x, np.array(e.covariance.matrix())))
+    out.update(layers)
     return out
 
 

@@ -272,10 +272,10 @@ def _montecarlo(scenario, out_dir: Path, samples: int, seed: int, workers: int |
 
 
 def _products(out_dir: Path, plots: bool, oem: bool, scenario, mode: str = "nominal") -> None:
-    """The optional outputs of a run (--plots, --oem or the output block's `oem`; in simulate mode
-    the tracking data as a TDM), from its files."""
-    if mode == "simulate":
-        _tracking_tdm(out_dir, scenario)
+    """The optional outputs of a run (--plots, --oem or the output block's `oem`) and those of its
+    mode (MODE_PRODUCTS: simulate mode's tracking data as a TDM, od mode's estimate as an OPM and
+    its reconstructed trajectory as an OEM), from its files."""
+    MODE_PRODUCTS.get(mode, _no_products)(out_dir, scenario)
     if plots:
         from mis.interpreter.output.report import build
 
@@ -311,6 +311,36 @@ def _tracking_tdm(out_dir: Path, scenario) -> None:
     if records:
         path = tdm.write(records, out_dir / "tracking.tdm", str(run.primary), scenario=scenario.mission.title)
         _err(f"wrote {path}")
+
+
+def _od_products(out_dir: Path, scenario) -> None:
+    """OUT/estimate.opm (the estimate and its covariance) and OUT/estimate.oem (the trajectory flown
+    from it): from the `od` block of summary.json and run.mcap."""
+    from mis.interpreter.output import oem as oem_output
+    from mis.interpreter.output import opm
+    from mis.interpreter.output.run_data import RunDataError, load
+
+    try:
+        run = load(out_dir)
+    except RunDataError:
+        return
+    block = run.summary.get("od")
+    if not block:
+        return
+    _err(f"wrote {opm.write(block, out_dir / 'estimate.opm', str(run.primary), scenario=scenario.mission.title)}")
+    try:
+        path = oem_output.write(run, out_dir / "estimate.oem", ephemeris=scenario.mission.ephemeris)
+    except RunDataError as e:
+        _err(f"error: no OEM of the estimate: {e}")
+    else:
+        _err(f"wrote {path}")
+
+
+def _no_products(out_dir: Path, scenario) -> None:
+    return None
+
+
+MODE_PRODUCTS = {"simulate": _tracking_tdm, "od": _od_products}
 
 
 def _scenario_files(paths: list[Path]) -> tuple[list[Path], list[str]]:

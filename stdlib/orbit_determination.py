@@ -65,6 +65,26 @@ ModelFn = Callable[[int, float, np.ndarray], "Modelled | str"]
 TrajectoryFn = Callable[[np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray]]
 
 
+def chained_trajectory(propagator: Any, t0: float) -> TrajectoryFn:
+    """The TrajectoryFn of a propagator (stdlib/propagators/base.py): from t0 through the sorted
+    epochs, one arc with its STM per interval, Φ(t_i, t0) = Φ(t_i, t_i-1) Φ(t_i-1, t0)."""
+
+    def run(x0: np.ndarray, ets: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        states, stms = {}, {}
+        t, x, phi = t0, np.asarray(x0, dtype=float), np.eye(6)
+        for te in np.unique(ets):
+            if te != t:
+                arc = propagator.propagate(t, x, float(te), stm=True)
+                if arc.stopped_by is not None and arc.t1 != float(te):
+                    raise OdError(f"the trajectory ends ({arc.stopped_by.spec.kind} {arc.stopped_by.spec.body}) "
+                                  "before an observation")
+                x, phi, t = arc.x1, arc.stm @ phi, float(te)
+            states[te], stms[te] = x, phi
+        return np.array([states[e] for e in ets]), np.array([stms[e] for e in ets])
+
+    return run
+
+
 @dataclass(frozen=True)
 class Problem:
     t0: float

@@ -77,28 +77,9 @@ class OdLayer:
             return got
         return od.Modelled(got.value, got.h, got.partials)
 
-    def trajectory(self, t0: float):
-        propagator = self.ctx.propagator
-
-        def run(x0: np.ndarray, ets: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-            unique = np.unique(ets)
-            states, stms = {}, {}
-            t, x, phi = t0, np.asarray(x0, dtype=float), np.eye(6)
-            for te in unique:
-                if te != t:
-                    arc = propagator.propagate(t, x, float(te), stm=True)
-                    if arc.stopped_by is not None and arc.t1 != float(te):
-                        raise od.OdError(f"the trajectory ends at {arc.stopped_by.kind} before the observation "
-                                         f"at {et_to_iso(float(te))}")
-                    x, phi, t = arc.x1, arc.stm @ phi, float(te)
-                states[te], stms[te] = x, phi
-            return np.array([states[e] for e in ets]), np.array([stms[e] for e in ets])
-
-        return run
-
     def problem(self, t0: float, x0: np.ndarray, p0: np.ndarray) -> od.Problem:
         return od.Problem(t0, np.asarray(x0, dtype=float), np.asarray(p0, dtype=float)[:6, :6], self.observations,
-                          self.model, self.trajectory(t0), self.solve_for, self.consider, self.edit_sigma)
+                          self.model, od.chained_trajectory(self.ctx.propagator, t0), self.solve_for, self.consider, self.edit_sigma)
 
     def check_arc(self, t0: float) -> str | None:
         """Why the data cannot be used from t0 (an observation before it, or after a maneuver)."""

@@ -98,7 +98,7 @@ MEASUREMENT: dict[str, Any] = {
 RESIDUAL: dict[str, Any] = {
     "$schema": "https://json-schema.org/draft/2020-12/schema",
     "title": "mis.Residual",
-    "description": "A measurement residual of simulate mode (STEAP (6.5)-(6.8): observed - predicted, in the "
+    "description": "A measurement residual of simulate or od mode (STEAP (6.5)-(6.8): observed - predicted, in the "
                    "measurement's unit: km, km/s, rad), the predicted sigma of that innovation (sqrt of "
                    "H P H^T + R) and their ratio.",
     "type": "object",
@@ -109,9 +109,12 @@ RESIDUAL: dict[str, Any] = {
         "kind": {"type": "string"},
         "site": {"type": "string"},
         "observed": {"type": "number", "description": "the simulated measurement Y (6.3)-(6.4)"},
-        "residual": {"type": "number"},
+        "residual": {"type": ["number", "null"], "description": "od mode: the post-fit residual (null: the "
+                     "observation could not be modelled)"},
         "sigma": {"type": "number"},
-        "ratio": {"type": "number"},
+        "ratio": {"type": ["number", "null"]},
+        "prefit": {"type": ["number", "null"], "description": "od mode: the residual about the a-priori state"},
+        "edited": {"type": "boolean", "description": "od mode: left out of the batch by the k-sigma editing"},
     },
     "required": ["et", "utc", "kind", "site", "residual", "sigma"],
 }

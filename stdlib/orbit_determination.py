@@ -15,10 +15,12 @@ the residuals y_i = Y_i - G_i(z_k) and W = R^-1,
 
 until the correction is below `tol` of its sigma. P = Λ^-1 is the noise-only covariance; the
 consider covariance (Tapley §6.3, (6.3.18)-(6.3.25)) is P_c = P + S P_cc S^T with the sensitivity
-S = -P Σ H_i^T W_i C_i, whose share S P_cc S^T is reported separately. Editing: an observation
-whose residual exceeds `edit_sigma` times its predicted sigma sqrt(H_i P H_i^T + σ_i²) (P of the
-reference the residual was computed about; the a-priori P̄ at the first iteration) is left out of
-that iteration.
+S = -P Σ H_i^T W_i C_i, whose share S P_cc S^T is reported separately. Editing (k = `edit_sigma`):
+at the first iteration an observation is left out when its residual exceeds k times its predicted
+sigma sqrt(H_i P̄ H_i^T + σ_i²) under the a priori; at the later ones when it exceeds
+k max(1, WRMS) σ_i, WRMS the previous iteration's weighted rms (the iterated sigma editing of
+GMAT's batch estimator, its OLSE), so that the threshold tightens to k σ_i as the fit converges
+and a reference still far from the data keeps its observations.
 
 Sequential: the Kalman filter of stdlib/filters.py (its Joseph-form update, STEAP (5.13)-(5.22))
 on the deviations from the same reference, without process noise; the RTS smoother (Rauch, Tung
@@ -195,12 +197,14 @@ def batch(problem: Problem) -> BatchResult:
     prefit = None
     converged = False
     sigma = np.array([o.sigma for o in problem.observations])
+    wrms_last = None
     for k in range(problem.max_iterations):
-        r, _ = residuals(problem, z, p)
+        r, _ = residuals(problem, z, p if k == 0 else None)
         prefit = prefit or r
         use = r.used.copy()
-        if problem.edit_sigma is not None:
-            use &= np.abs(np.nan_to_num(r.y, nan=np.inf)) <= problem.edit_sigma * r.sigma
+        if problem.edit_sigma is not None:  # a priori: the predicted sigma; then k x WRMS x sigma
+            scale = r.sigma if k == 0 else sigma * max(1.0, wrms_last)
+            use &= np.abs(np.nan_to_num(r.y, nan=np.inf)) <= problem.edit_sigma * scale
         if not use.any():
             raise OdError(f"iteration {k + 1}: every observation is edited or cannot be modelled")
         lam, rhs = _normal(problem, z, zbar, pbar_inv, r, use)
@@ -216,15 +220,12 @@ def batch(problem: Problem) -> BatchResult:
                         "dr_km": float(np.linalg.norm(dz[:3])), "dv_km_s": float(np.linalg.norm(dz[3:6])),
                         "correction_sigma": step})
         z = z + dz
+        wrms_last = wrms
         if step < problem.tol:
             converged = True
             break
     post, states = residuals(problem, z, None)
-    use = post.used.copy()
-    if problem.edit_sigma is not None:  # the last iteration's editing, against the final covariance
-        pred = np.sqrt(np.einsum("ij,jk,ik->i", post.h, p, post.h) + sigma ** 2)
-        use &= np.abs(np.nan_to_num(post.y, nan=np.inf)) <= problem.edit_sigma * pred
-    post.used = use
+    post.used = post.used & use  # the last iteration's editing
     share = _consider_share(problem, p, post, use)
     msg = "" if converged else f"not converged in {problem.max_iterations} iterations"
     return BatchResult(z, p, share, _names(problem), converged, history, prefit, post, msg, states)

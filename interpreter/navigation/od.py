@@ -22,6 +22,7 @@ from mis.grammar.diagnostics import Diagnostic
 from mis.interpreter.frontend.model.scenario import Scenario
 from mis.interpreter.navigation.covariance import instrument, main_schedules, parameters
 from mis.stdlib import orbit_determination as od
+from mis.stdlib.frames import earth_fixed_and_rate
 from mis.stdlib.timescales import et_to_iso
 
 BALLISTIC_BREAKS = ("maneuver", "midcourse", "trim", "insertion", "probe_release")
@@ -68,11 +69,14 @@ class OdLayer:
         self.consider = tuple((p.name, p.sigma) for p in params if not p.dynamic and p.partition == "consider")
         edits = [sched.edit_sigma for sched in self.schedules if sched.edit_sigma is not None]
         self.edit_sigma = min(edits) if edits else DEFAULT_EDIT_SIGMA
+        self.earth: dict[float, tuple[np.ndarray, np.ndarray]] = {}
 
     # -- the models the numerics see
     def model(self, k: int, et: float, x: np.ndarray) -> od.Modelled | str:
         x_earth = self.ctx.shift(x, et, self.ctx.propagator.center, "Earth")
-        got = self.instruments[k].observe(et, x_earth)
+        if et not in self.earth:  # the Earth's orientation, shared by the stations and iterations
+            self.earth[et] = earth_fixed_and_rate(et, model=self.ctx.env.earth_orientation)
+        got = self.instruments[k].observe(et, x_earth, self.earth[et])
         if isinstance(got, str):
             return got
         return od.Modelled(got.value, got.h, got.partials)

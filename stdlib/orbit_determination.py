@@ -13,14 +13,16 @@ the residuals y_i = Y_i - G_i(z_k) and W = R^-1,
 
     Λ = P̄^-1 + Σ H_i^T W_i H_i,    N = P̄^-1 (z̄ - z_k) + Σ H_i^T W_i y_i,    z_{k+1} = z_k + Λ^-1 N,
 
-until the correction is below `tol` of its sigma. P = Λ^-1 is the noise-only covariance; the
+until the correction is below `tol` of its sigma (P = Λ^-1 the noise-only covariance). The
 consider covariance (Tapley §6.3, (6.3.18)-(6.3.25)) is P_c = P + S P_cc S^T with the sensitivity
-S = -P Σ H_i^T W_i C_i, whose share S P_cc S^T is reported separately. Editing (k = `edit_sigma`):
-at the first iteration an observation is left out when its residual exceeds k times its predicted
-sigma sqrt(H_i P̄ H_i^T + σ_i²) under the a priori; at the later ones when it exceeds
-k max(1, WRMS) σ_i, WRMS the previous iteration's weighted rms (the iterated sigma editing of
-GMAT's batch estimator, its OLSE), so that the threshold tightens to k σ_i as the fit converges
-and a reference still far from the data keeps its observations.
+S = -P Σ H_i^T W_i C_i, whose share S P_cc S^T is reported separately.
+
+Editing (k = `edit_sigma`): once the fit converges, the observations whose residual exceeds
+k max(1, s) σ_i are edited, s = 1.4826 median |y_i / σ_i| the robust rms of the residuals (which
+outliers do not move); the fit is iterated again on the observations kept, and edited again,
+until the set kept does not change (at most MAX_EDIT_ROUNDS rounds). Editing is never applied to
+a reference still far from the data: on a translunar arc the linearisation of a 10 km error
+overshoots, and residuals that a converging fit will absorb would be edited.
 
 Sequential: the Kalman filter of stdlib/filters.py (its Joseph-form update, STEAP (5.13)-(5.22))
 on the deviations from the same reference, without process noise; the RTS smoother (Rauch, Tung
@@ -98,7 +100,7 @@ class Problem:
     solve_for: tuple[tuple[str, float], ...] = ()  # (name, a-priori sigma), zero a-priori mean
     consider: tuple[tuple[str, float], ...] = ()
     edit_sigma: float | None = None
-    max_iterations: int = 15
+    max_iterations: int = 40
     tol: float = 1e-4  # of the correction's Mahalanobis norm
 
 
@@ -133,6 +135,9 @@ class BatchResult:
 
 class OdError(ValueError):
     """A problem the estimators cannot solve (no observation usable, a singular normal matrix)."""
+
+
+MAX_EDIT_ROUNDS = 5  # fits of a new edited set, at most
 
 
 def _names(problem: Problem) -> tuple[str, ...]:
@@ -194,17 +199,12 @@ def batch(problem: Problem) -> BatchResult:
     pbar_inv = np.linalg.inv(pbar)
     z, p = zbar.copy(), pbar
     history: list[dict[str, float]] = []
-    prefit = None
     converged = False
     sigma = np.array([o.sigma for o in problem.observations])
-    wrms_last = None
+    r, _ = residuals(problem, z, None)
+    prefit, kept, rounds = r, None, 0
     for k in range(problem.max_iterations):
-        r, _ = residuals(problem, z, p if k == 0 else None)
-        prefit = prefit or r
-        use = r.used.copy()
-        if problem.edit_sigma is not None:  # a priori: the predicted sigma; then k x WRMS x sigma
-            scale = r.sigma if k == 0 else sigma * max(1.0, wrms_last)
-            use &= np.abs(np.nan_to_num(r.y, nan=np.inf)) <= problem.edit_sigma * scale
+        use = r.used if kept is None else r.used & kept
         if not use.any():
             raise OdError(f"iteration {k + 1}: every observation is edited or cannot be modelled")
         lam, rhs = _normal(problem, z, zbar, pbar_inv, r, use)
@@ -214,21 +214,38 @@ def batch(problem: Problem) -> BatchResult:
             raise OdError("the normal matrix is singular: the data do not determine the solve-for vector") from None
         dz = p @ rhs
         step = float(np.sqrt(max(dz @ lam @ dz, 0.0)))  # the correction in units of its sigma
-        wrms = float(np.sqrt(np.mean((r.y[use] / sigma[use]) ** 2)))
-        history.append({"iteration": k + 1, "weighted_rms": wrms, "used": int(use.sum()),
-                        "edited": int(r.used.sum() - use.sum()),
+        history.append({"iteration": k + 1, "weighted_rms": float(np.sqrt(np.mean((r.y[use] / sigma[use]) ** 2))),
+                        "used": int(use.sum()), "edited": int(r.used.sum() - use.sum()),
                         "dr_km": float(np.linalg.norm(dz[:3])), "dv_km_s": float(np.linalg.norm(dz[3:6])),
                         "correction_sigma": step})
         z = z + dz
-        wrms_last = wrms
+        r, _ = residuals(problem, z, None)
         if step < problem.tol:
-            converged = True
-            break
+            if problem.edit_sigma is None:
+                converged = True
+                break
+            edit = _kept(problem, r, sigma)  # converged on this set: edit, and fit again if it changed
+            if (kept is not None and np.array_equal(edit, kept)) or rounds == MAX_EDIT_ROUNDS:
+                converged = True
+                break
+            kept, rounds = edit, rounds + 1
     post, states = residuals(problem, z, None)
-    post.used = post.used & use  # the last iteration's editing
-    share = _consider_share(problem, p, post, use)
+    post.used = post.used if kept is None else post.used & kept
+    share = _consider_share(problem, p, post, post.used)
     msg = "" if converged else f"not converged in {problem.max_iterations} iterations"
     return BatchResult(z, p, share, _names(problem), converged, history, prefit, post, msg, states)
+
+
+def _kept(problem: Problem, r: Residuals, sigma: np.ndarray) -> np.ndarray:
+    """The observations inside the editing threshold k max(1, s) σ_i (module docstring)."""
+    s = _robust_rms(r.y[r.used] / sigma[r.used])
+    return r.used & (np.abs(np.nan_to_num(r.y, nan=np.inf)) <= problem.edit_sigma * max(1.0, s) * sigma)
+
+
+def _robust_rms(u: np.ndarray) -> float:
+    """The rms of normalised residuals u that outliers do not move: 1.4826 median |u| (the
+    median absolute deviation about zero, scaled to a Gaussian's sigma)."""
+    return float(1.4826 * np.median(np.abs(u))) if u.size else 1.0
 
 
 def _consider_share(problem: Problem, p: np.ndarray, r: Residuals, use: np.ndarray) -> np.ndarray:

@@ -12,7 +12,9 @@ Each plot is made when its data exist:
   and the Monte Carlo points (OUT/samples.duckdb);
 - `sigma_<vehicle>`: the 1σ position and velocity knowledge against time (covariance mode);
 - `dv_histogram`: the ΔV of each maneuver over the Monte Carlo samples (OUT/samples.duckdb);
-- `residuals`: measurement residuals with ±3σ bands, per measurement kind.
+- `residuals`: measurement residuals with ±3σ bands, per measurement kind;
+- `od_convergence` and `od_residuals_<station>` (od mode): the batch's iterations, and each
+  station's post-fit residuals with the ±3σ noise band and the edited observations.
 """
 
 from __future__ import annotations
@@ -411,6 +413,75 @@ def residual_plot(run: Run) -> Plot:
                 "predicted innovation σ.", fig)
 
 
+def od_residual_plot(run: Run, station: str, records: list[dict[str, Any]]) -> Plot:
+    """An od run's post-fit residuals of one station against time, per measurement kind, with the
+    ±3σ band of the noise; the edited observations marked (at their residual, clipped to the axes)."""
+    kinds = sorted({r["kind"] for r in records})
+    fig, axes = _figure(1, len(kinds), sharex=True)
+    for ax, kind in zip(axes, kinds, strict=True):
+        factor, unit = UNITS.get(kind, (1.0, "contract units"))
+        recs = [r for r in records if r["kind"] == kind and r.get("residual") is not None]
+        kept = [r for r in recs if not r.get("edited")]
+        edited = [r for r in recs if r.get("edited")]
+        sigma = factor * max((r["sigma"] for r in recs), default=1.0)
+        lim = 1.3 * max([3 * sigma, *(abs(r["residual"]) * factor for r in kept)])
+        t = _hours(run, [r["et"] for r in kept])
+        ax.plot(t, [r["residual"] * factor for r in kept], ".", markersize=4, color="tab:blue",
+                label=f"post-fit ({len(kept)})")
+        if edited:
+            ax.plot(_hours(run, [r["et"] for r in edited]),
+                    [max(-lim * 0.95, min(lim * 0.95, r["residual"] * factor)) for r in edited], "x",
+                    color="tab:red", markersize=6, label=f"edited ({len(edited)}, clipped)")
+        for sign in (1.0, -1.0):
+            ax.axhline(sign * 3 * sigma, color="tab:orange", linewidth=1.0,
+                       label="±3σ (noise)" if sign > 0 else None)
+        ax.axhline(0.0, color="0.3", linewidth=0.6)
+        ax.set_ylim(-lim, lim)
+        ax.set_ylabel(f"{kind} residual ({unit})")
+        ax.grid(True, linewidth=0.3)
+        _legend(ax, loc="upper left", bbox_to_anchor=(1.01, 1.0))
+    axes[-1].set_xlabel("time from start (h)")
+    fig.suptitle(f"{run.summary.get('scenario', '')}: {station} post-fit residuals of the batch")
+    return Plot(f"od_residuals_{station}", f"OD residuals, {station}",
+                f"Post-fit residuals (observed − computed at the batch estimate) of {station} per measurement "
+                "kind, with the ±3σ band of the measurement noise; crosses are the observations the k-sigma "
+                "editing left out (clipped to the axes).", fig)
+
+
+def od_convergence_plot(run: Run, od: dict[str, Any]) -> Plot:
+    """The batch iterations: weighted rms of the residuals and the correction in units of its sigma."""
+    hist = od["history"]
+    it = [h["iteration"] for h in hist]
+    fig, axes = _figure(1, 1)
+    ax = axes[0]
+    ax.semilogy(it, [h["weighted_rms"] for h in hist], "o-", color="tab:blue", label="weighted rms of residuals")
+    ax.semilogy(it, [max(h["correction_sigma"], 1e-12) for h in hist], "s--", color="tab:green",
+                label="correction / its σ")
+    ax.axhline(1.0, color="0.3", linewidth=0.8, linestyle=":", label="1 (the noise)")
+    for h, prev in zip(hist[1:], hist[:-1], strict=True):
+        if h["edited"] != prev["edited"]:
+            ax.axvline(h["iteration"], color="tab:red", linewidth=0.8, alpha=0.6)
+            ax.annotate(f"{h['edited']} edited", (h["iteration"], 0.02), xycoords=("data", "axes fraction"),
+                        rotation=90, fontsize="small", va="bottom", ha="right", color="tab:red")
+    ax.set_xlabel("iteration")
+    ax.set_ylabel("(dimensionless)")
+    ax.set_xticks(it)
+    ax.grid(True, which="both", linewidth=0.3)
+    _legend(ax, loc="upper left", bbox_to_anchor=(1.01, 1.0))
+    state = "converged" if od.get("converged") else "not converged"
+    fig.suptitle(f"{run.summary.get('scenario', '')}: batch least squares, {state} in {len(hist)} iterations")
+    return Plot("od_convergence", "OD batch convergence",
+                "The batch weighted least squares by iteration: the weighted rms of the residuals (1 when the "
+                "fit matches the noise) and the size of the correction in units of its sigma; red lines mark "
+                "a new edited set.", fig)
+
+
+def od_plots(run: Run, od: dict[str, Any]) -> list[Plot]:
+    """An od run's plots: its convergence and each station's residuals."""
+    return [od_convergence_plot(run, od),
+            *(od_residual_plot(run, site, recs) for site, recs in sorted(run.residuals.items()) if recs)]
+
+
 # ---- all of them
 
 
@@ -427,7 +498,10 @@ def figures(run: Run) -> list[Plot]:
            if entry and entry.get("dv_m_s")}
     if dvs:
         out.append(dv_histogram_plot(run, dvs))
-    if any(run.residuals.values()):
+    od = run.summary.get("od")
+    if od:  # an od run's residuals are post-fit ones, of a fit: plotted with it
+        out.extend(od_plots(run, od))
+    elif any(run.residuals.values()):
         out.append(residual_plot(run))
     return out
 

@@ -230,3 +230,21 @@ def test_a_schedule_with_a_window_and_a_file_and_od_without_data_are_errors(tmp_
     path.write_text(text, encoding="utf-8")
     r = mis("run", str(path), "--out", str(tmp_path / "out"))
     assert r.returncode == 1 and "od mode needs tracking data" in r.stderr and "Traceback" not in r.stderr
+
+
+def test_od_plots_show_the_convergence_and_each_stations_residuals(od_run):
+    pytest.importorskip("matplotlib")
+    from mis.interpreter.output import plots
+    from mis.interpreter.output.run_data import load
+
+    _, out, recs = od_run
+    run = load(out)
+    made = {p.name: p for p in plots.figures(run)}
+    stations = {r["site"] for r in recs}
+    assert {"od_convergence", *(f"od_residuals_{s}" for s in stations)} <= set(made)
+    assert "residuals" not in made  # post-fit residuals are plotted with their fit
+    madrid = made["od_residuals_madrid"].figure.axes[0]
+    lines = {ln.get_label(): ln for ln in madrid.get_lines()}
+    assert any(label.startswith("edited (4") for label in lines)  # the bad pass, marked
+    iterations = made["od_convergence"].figure.axes[0].get_lines()[0].get_xdata()
+    assert len(iterations) == len(json.loads((out / "summary.json").read_text())["od"]["history"])

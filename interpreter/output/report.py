@@ -164,6 +164,47 @@ def _navigation(run: Run) -> str:
             f"augmented parameters: {_e(params)}.</p>")
 
 
+OD_UNITS = {"range": (1e3, "m"), "range_rate": (1e6, "mm/s")}
+
+
+def _od(run: Run) -> str:
+    """Orbit determination (od mode): convergence, the estimate's sigmas and the residuals."""
+    od = run.summary.get("od")
+    if not od:
+        return ""
+    state = "converged" if od.get("converged") else f"not converged ({_e(od.get('message'))})"
+    out = (f"<h2>Orbit determination</h2><p>Batch least squares from {_e(', '.join(od.get('files') or []))}: "
+           f"{_e(od.get('observations'))} observations, {state} in {_e(od.get('iterations'))} iterations, "
+           f"{_e(od.get('edited_count'))} edited; the smoother "
+           f"{'agrees' if (od.get('smoother') or {}).get('agrees_within_sigma') else 'does not agree'} "
+           f"with the batch within its sigma. Epoch {_e(od.get('epoch_utc'))}.</p>")
+    cov = od.get("covariance") or {}
+    noise, total = cov.get("sigma_noise") or {}, cov.get("sigma_total") or {}
+    rows = ["<tr>" + _cell(n, None) + _cell(v, ".10g", "od", f"estimate.values.{i}")
+            + _cell(noise.get(n), ".4g", "od", f"covariance.sigma_noise.{n}")
+            + _cell(total.get(n), ".4g", "od", f"covariance.sigma_total.{n}") + "</tr>"
+            for i, (n, v) in enumerate(zip((od.get("estimate") or {}).get("names", []),
+                                            (od.get("estimate") or {}).get("values", []), strict=False))]
+    out += "<h3>Estimate (km, km/s)</h3>" + _table(["name", "value", "σ noise", "σ with consider"], rows, 1)
+    rows = []
+    res = od.get("residuals") or {}
+    for station, kinds in sorted((res.get("postfit") or {}).items()):
+        for kind, post in sorted(kinds.items()):
+            factor, unit = OD_UNITS.get(kind, (1.0, ""))
+            pre = ((res.get("prefit") or {}).get(station) or {}).get(kind) or {}
+            scaled = [None if x is None else x * factor for x in (pre.get("rms"), post.get("mean"), post.get("rms"))]
+            rows.append("<tr>" + _cell(station, None) + _cell(f"{kind} ({unit})", None)
+                        + _cell(post.get("count"), None) + _cell(post.get("edited"), None)
+                        + "".join(_cell(x, ".4g", "od", f"residuals.{w}.{station}.{kind}")
+                                  for x, w in zip(scaled, ("prefit.rms", "postfit.mean", "postfit.rms"), strict=True))
+                        + _cell(post.get("rms_sigma"), ".3f", "od", f"residuals.postfit.{station}.{kind}.rms_sigma")
+                        + "</tr>")
+    if rows:
+        out += "<h3>Residuals</h3>" + _table(["station", "kind", "count", "edited", "pre-fit rms", "post-fit mean",
+                                              "post-fit rms", "post-fit rms / σ"], rows, 2)
+    return out
+
+
 def _montecarlo(run: Run) -> str:
     mc = run.summary.get("montecarlo")
     if not mc:
@@ -236,7 +277,7 @@ def render(run: Run, plots: list[tuple[str, str, Path]] = ()) -> str:
         head += (f'<p class="status-failed">Failed at {_e(failure.get("event"))} ({_e(failure.get("utc"))}): '
                  f"{_e(failure.get('message'))}</p>")
     body = (head + "<h2>Event timeline</h2>" + _timeline(run) + "<h2>ΔV and fuel budget</h2>" + _budget(run)
-            + "<h2>B-plane</h2>" + _bplanes(run) + _navigation(run) + _montecarlo(run) + _final(run))
+            + "<h2>B-plane</h2>" + _bplanes(run) + _navigation(run) + _od(run) + _montecarlo(run) + _final(run))
     if plots:
         body += "<h2>Plots</h2>" + _figures(list(plots))
     body += '<p class="note">Written by mis from the run\'s summary.json and run.mcap.</p>'

@@ -248,3 +248,25 @@ def test_od_plots_show_the_convergence_and_each_stations_residuals(od_run):
     assert any(label.startswith("edited (4") for label in lines)  # the bad pass, marked
     iterations = made["od_convergence"].figure.axes[0].get_lines()[0].get_xdata()
     assert len(iterations) == len(json.loads((out / "summary.json").read_text())["od"]["history"])
+
+
+def test_the_report_has_an_orbit_determination_section(od_run):
+    from mis.interpreter.output import report
+    from mis.interpreter.output.run_data import load
+
+    _, out, _ = od_run
+    html = report.render(load(out))
+    block = json.loads((out / "summary.json").read_text())["od"]
+    assert "<h2>Orbit determination</h2>" in html
+    rms = block["residuals"]["postfit"]["madrid"]["range"]["rms_sigma"]
+    assert f'data-field="residuals.postfit.madrid.range.rms_sigma">{rms:.3f}<' in html
+
+
+def test_data_past_a_maneuver_is_a_reported_failure(tmp_path):
+    write_tdm(tmp_path, records(hours=4.0))
+    path = tmp_path / "burn.mis"
+    path.write_text(scenario(extra="maneuver burn at T0 + 2 h { dv [1, 0, 0] m/s }"), encoding="utf-8")
+    r = mis("run", str(path), "--out", str(tmp_path / "out"))
+    assert r.returncode == 3 and "Traceback" not in r.stderr
+    failure = json.loads((tmp_path / "out" / "summary.json").read_text())["failure"]
+    assert "past a maneuver" in failure["message"]

@@ -271,9 +271,10 @@ class SmootherResult:
 
 
 def filter_and_smooth(problem: Problem, reference: np.ndarray, used: np.ndarray,
-                      square_root: bool = False) -> SmootherResult:
-    """The Kalman filter of stdlib/filters.py over the observations `used`, as deviations from the
-    trajectory of `reference` (z), then the RTS smoother back to t0 (module docstring)."""
+                      kf: Any = None) -> SmootherResult:
+    """A filter of stdlib/filters.py (`kf`, an estimator plugin: default the Kalman filter) over the
+    observations `used`, as deviations from the trajectory of `reference` (z), then the RTS
+    smoother back to t0 (module docstring)."""
     zbar, pbar = _prior(problem)
     r, _ = residuals(problem, reference, None)
     obs = problem.observations
@@ -281,7 +282,7 @@ def filter_and_smooth(problem: Problem, reference: np.ndarray, used: np.ndarray,
     _, stms = problem.trajectory(reference[:6], ets)
     n = len(zbar)
     layout = es.Layout(solve_for=tuple(nm for nm, _ in problem.solve_for))
-    kf = KalmanFilter(SimpleNamespace(square_root=square_root))
+    kf = kf if kf is not None else KalmanFilter(SimpleNamespace(square_root=False))
     kf.start(pbar, layout)
     dx = zbar - reference  # the a-priori deviation from the reference, at t0
     phi_prev, t_prev = np.eye(n), problem.t0

@@ -1,7 +1,8 @@
 """Orbit determination mode (`mis run FILE --mode od`): the state at the initial event estimated
 from the observations of the scenario's `file` schedules (CCSDS TDM, interpreter/frontend/
 tdm_data.py), by the batch weighted least squares, the sequential filter and the RTS smoother of
-stdlib/orbit_determination.py, about the initial event's state and covariance as the a priori.
+stdlib/orbit_determination.py (the filter: the mission's `estimator` plugin), about the initial
+event's state and covariance as the a priori.
 
 The data arc is ballistic from the initial event in the mission's propagator: observations after
 the first maneuver are refused (a maneuver's execution is no parameter of the batch). Solve-for
@@ -21,6 +22,7 @@ import numpy as np
 from mis.grammar.diagnostics import Diagnostic
 from mis.interpreter.frontend.model.scenario import Scenario
 from mis.interpreter.navigation.covariance import instrument, main_schedules, parameters
+from mis.stdlib import catalog
 from mis.stdlib import orbit_determination as od
 from mis.stdlib.frames import earth_fixed_and_rate
 from mis.stdlib.timescales import et_to_iso
@@ -102,7 +104,9 @@ def estimate(layer: OdLayer, t0: float, x0: np.ndarray, p0: np.ndarray) -> tuple
     """The batch estimate at t0, and the `od` block of summary.json (docs/output.md)."""
     problem = layer.problem(t0, x0, p0)
     result = od.batch(problem)
-    smooth = od.filter_and_smooth(problem, result.z, result.postfit.used)
+    s = layer.ctx.scenario
+    estimator = catalog.load(catalog.spec("estimator", s.mission.estimator.plugin))(s.mission.estimator, layer.ctx.env)
+    smooth = od.filter_and_smooth(problem, result.z, result.postfit.used, estimator)
     return result, block(layer, problem, result, smooth)
 
 

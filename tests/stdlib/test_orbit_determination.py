@@ -191,3 +191,20 @@ def test_consider_share_is_the_shift_a_consider_bias_causes(short):
     expected = np.sqrt(np.diag(base.consider_share))
     assert expected[:3].max() > 1e-3  # the bias matters
     assert np.abs(moved.z - base.z) == pytest.approx(expected, rel=0.02, abs=1e-9)
+
+
+def test_a_solve_for_range_bias_is_recovered():
+    bias = SimpleNamespace(sigma=0.050, partition="solve_for")
+    tracking = Tracking(hours=20.0, step=600.0, bias=bias)
+    name = next(inst.bias_parameter for inst in tracking.instruments
+                if inst.bias_parameter and inst.refs["station"].name == "madrid")
+    k = next(i for i, inst in enumerate(tracking.instruments) if inst.bias_parameter == name)
+    true_bias = 0.030  # 30 m on Madrid's ranges
+    offsets = {i: true_bias for i, (_, kk, _) in enumerate(tracking.truth) if kk == k}
+    rng = np.random.default_rng(2)
+    result = od.batch(tracking.problem(rng, _apriori(rng), offsets, solve_for=((name, 0.050),)))
+    j = result.names.index(name)
+    sigma = np.sqrt(np.diag(result.covariance))
+    assert result.converged and sigma[j] < 0.5 * true_bias  # the data determine it
+    assert abs(result.z[j] - true_bias) < 3.0 * sigma[j]
+    assert np.all(np.abs(result.z[:6] - X_TRUE) < 3.0 * sigma[:6])

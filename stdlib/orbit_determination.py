@@ -4,8 +4,10 @@ the same data and the Rauch-Tung-Striebel smoother over its pass.
 
 The estimated vector is z = [x0 (6, the state at the arc's epoch t0), p (solve-for parameters)];
 c are the consider parameters (zero mean, covariance P_cc). An observation i at t_i has the
-modelled value G(x(t_i)) + M_i p + C_i c (measurement parameters: biases, station offsets) and the
-partials H_i = [h_i Φ(t_i, t0), M_i], h_i = dG/dx at the reference.
+modelled value G(x(t_i; q)) + M_i p + C_i c and the partials H_i = [h_i Φ(t_i, t0), M_i],
+h_i = dG/dx at the reference: for a measurement parameter (a bias, a station offset) M_i is the
+model's partial; for a dynamic one q (a GM, an ephemeris element: `Problem.dynamic`) the reference
+is flown with q's deviation and M_i = h_i Θ_i, Θ_i = d x(t_i) / d q (`chained_trajectory`).
 
 Batch (Tapley, Schutz & Born, *Statistical Orbit Determination* §4.6, the normal equations
 (4.6.1)-(4.6.3), the "batch processor" iterated about the new reference): at iteration k, with
@@ -36,7 +38,7 @@ from __future__ import annotations
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from types import SimpleNamespace
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -65,26 +67,57 @@ class Modelled:
 
 # (model index, et, state at et) -> the modelled measurement, or why it cannot be made
 ModelFn = Callable[[int, float, np.ndarray], "Modelled | str"]
-# (x0, epochs) -> states (n, 6) and STMs Φ(t_i, t0) (n, 6, 6) at the epochs
-TrajectoryFn = Callable[[np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray]]
 
 
-def chained_trajectory(propagator: Any, t0: float) -> TrajectoryFn:
+class Track(NamedTuple):
+    """A trajectory at the observation epochs: states (n, 6), STMs Φ(t_i, t0) (n, 6, 6) and the
+    sensitivities Θ_i = d x(t_i) / d q (n, 6, k) to the dynamic parameters q."""
+
+    states: np.ndarray
+    stms: np.ndarray
+    thetas: np.ndarray
+
+
+# (x0, epochs, deviations of the dynamic parameters) -> the Track at the epochs
+TrajectoryFn = Callable[..., Track]
+
+
+def chained_trajectory(propagator: Any, t0: float, make: Callable[[dict[str, float]], Any] | None = None,
+                       dynamic: Sequence[tuple[str, float]] = ()) -> TrajectoryFn:
     """The TrajectoryFn of a propagator (stdlib/propagators/base.py): from t0 through the sorted
-    epochs, one arc with its STM per interval, Φ(t_i, t0) = Φ(t_i, t_i-1) Φ(t_i-1, t0)."""
+    epochs, one arc with its STM per interval, Φ(t_i, t0) = Φ(t_i, t_i-1) Φ(t_i-1, t0). With
+    dynamic parameters `dynamic` ((name, step δ): a GM, an ephemeris element), `make(deviations)`
+    is the propagator of a world whose parameters deviate by `deviations`: the trajectory is
+    flown in the world of the deviations asked for, and Θ_i are central differences of two
+    flights in worlds moved by ±δ (STEAP (5.34))."""
 
-    def run(x0: np.ndarray, ets: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def chain(prop: Any, x0: np.ndarray, ets: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         states, stms = {}, {}
         t, x, phi = t0, np.asarray(x0, dtype=float), np.eye(6)
         for te in np.unique(ets):
             if te != t:
-                arc = propagator.propagate(t, x, float(te), stm=True)
+                arc = prop.propagate(t, x, float(te), stm=True)
                 if arc.stopped_by is not None and arc.t1 != float(te):
                     raise OdError(f"the trajectory ends ({arc.stopped_by.spec.kind} {arc.stopped_by.spec.body}) "
                                   "before an observation")
                 x, phi, t = arc.x1, arc.stm @ phi, float(te)
             states[te], stms[te] = x, phi
         return np.array([states[e] for e in ets]), np.array([stms[e] for e in ets])
+
+    def flown(prop: Any, x0: np.ndarray, ets: np.ndarray) -> np.ndarray:
+        arc = prop.propagate(t0, np.asarray(x0, dtype=float), float(np.max(ets)))
+        return np.array([arc.state(float(t)) if t != t0 else arc.x0 for t in ets])
+
+    def run(x0: np.ndarray, ets: np.ndarray, deviations: dict[str, float] | None = None) -> Track:
+        dev = {k: v for k, v in (deviations or {}).items() if v != 0.0}
+        prop = make(dev) if dev and make is not None else propagator
+        states, stms = chain(prop, x0, ets)
+        thetas = np.zeros((len(ets), 6, len(dynamic)))
+        for j, (name, step) in enumerate(dynamic):
+            plus = flown(make({**dev, name: dev.get(name, 0.0) + step}), x0, ets)
+            minus = flown(make({**dev, name: dev.get(name, 0.0) - step}), x0, ets)
+            thetas[:, :, j] = (plus - minus) / (2.0 * step)
+        return Track(states, stms, thetas)
 
     return run
 
@@ -101,6 +134,7 @@ class Problem:
     consider: tuple[tuple[str, float], ...] = ()
     edit_sigma: float | None = None
     max_iterations: int = 40
+    dynamic: tuple[str, ...] = ()  # the parameters (solve-for or consider) the trajectory's Θ columns are of
     tol: float = 1e-4  # of the correction's Mahalanobis norm
 
 
@@ -153,32 +187,39 @@ def _prior(problem: Problem) -> tuple[np.ndarray, np.ndarray]:
     return np.concatenate([problem.x0, np.zeros(len(problem.solve_for))]), p
 
 
-def residuals(problem: Problem, z: np.ndarray, p: np.ndarray | None = None,
-              states: np.ndarray | None = None, stms: np.ndarray | None = None) -> tuple[Residuals, np.ndarray]:
+def _deviations(problem: Problem, z: np.ndarray) -> dict[str, float]:
+    """The dynamic solve-for parameters' deviations in z (the world the reference is flown in)."""
+    return {name: float(z[6 + j]) for j, (name, _) in enumerate(problem.solve_for) if name in problem.dynamic}
+
+
+def residuals(problem: Problem, z: np.ndarray, p: np.ndarray | None = None) -> tuple[Residuals, np.ndarray]:
     """The residuals and partials of every observation about the reference z; `p` (the
-    reference's covariance) gives each residual's predicted sigma sqrt(H P H^T + σ²)."""
+    reference's covariance) gives each residual's predicted sigma sqrt(H P H^T + σ²). A dynamic
+    parameter's partial is h Θ_i, and its deviation is in the reference trajectory; a measurement
+    parameter's is the model's partial, and its deviation is added to the modelled value."""
     obs = problem.observations
     ets = np.array([o.et for o in obs])
-    if states is None or stms is None:
-        states, stms = problem.trajectory(z[:6], ets)
+    track = problem.trajectory(z[:6], ets, _deviations(problem, z))
+    theta = {name: j for j, name in enumerate(problem.dynamic)}
     solve = [n for n, _ in problem.solve_for]
     cons = [n for n, _ in problem.consider]
+    linear = np.array([0.0 if n in theta else 1.0 for n in solve])
     m, n = len(obs), len(z)
     y, sig, used = np.zeros(m), np.zeros(m), np.ones(m, dtype=bool)
     h, c = np.zeros((m, n)), np.zeros((m, len(cons)))
     for i, o in enumerate(obs):
-        got = problem.model(o.model, o.et, states[i])
+        got = problem.model(o.model, o.et, track.states[i])
         if isinstance(got, str):
             used[i], y[i], sig[i] = False, np.nan, np.inf
             continue
-        h[i, :6] = got.h @ stms[i]
+        h[i, :6] = got.h @ track.stms[i]
         for j, name in enumerate(solve):
-            h[i, 6 + j] = got.partials.get(name, 0.0)
+            h[i, 6 + j] = got.h @ track.thetas[i][:, theta[name]] if name in theta else got.partials.get(name, 0.0)
         for j, name in enumerate(cons):
-            c[i, j] = got.partials.get(name, 0.0)
-        y[i] = o.value - got.value - h[i, 6:] @ z[6:]
+            c[i, j] = got.h @ track.thetas[i][:, theta[name]] if name in theta else got.partials.get(name, 0.0)
+        y[i] = o.value - got.value - (h[i, 6:] * linear) @ z[6:]
         sig[i] = o.sigma if p is None else float(np.sqrt(h[i] @ p @ h[i] + o.sigma ** 2))
-    return Residuals(y, sig, used, h, c), states
+    return Residuals(y, sig, used, h, c), track.states
 
 
 def _normal(problem: Problem, z: np.ndarray, zbar: np.ndarray, pbar_inv: np.ndarray,
@@ -279,7 +320,8 @@ def filter_and_smooth(problem: Problem, reference: np.ndarray, used: np.ndarray,
     r, _ = residuals(problem, reference, None)
     obs = problem.observations
     ets = np.array([o.et for o in obs])
-    _, stms = problem.trajectory(reference[:6], ets)
+    track = problem.trajectory(reference[:6], ets, _deviations(problem, reference))
+    theta = {name: j for j, name in enumerate(problem.dynamic)}
     n = len(zbar)
     layout = es.Layout(solve_for=tuple(nm for nm, _ in problem.solve_for))
     kf = kf if kf is not None else KalmanFilter(SimpleNamespace(square_root=False))
@@ -289,8 +331,11 @@ def filter_and_smooth(problem: Problem, reference: np.ndarray, used: np.ndarray,
     stages: list[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]] = []  # Φ, x̄, P̄, x̂, P
     order = [i for i in np.argsort(ets, kind="stable") if used[i]]
     for i in order:
-        phi_i = np.eye(n)
-        phi_i[:6, :6] = stms[i]
+        phi_i = np.eye(n)  # Φ_A(t_i, t0) = [[Φ, Θ], [0, I]] (the dynamic solve-for parameters' Θ)
+        phi_i[:6, :6] = track.stms[i]
+        for j, (name, _) in enumerate(problem.solve_for):
+            if name in theta:
+                phi_i[:6, 6 + j] = track.thetas[i][:, theta[name]]
         step = phi_i @ np.linalg.inv(phi_prev)  # Φ(t_i, t_prev)
         kf.predict(step)
         dx_bar, p_bar = step @ dx, kf.matrix.copy()
@@ -308,7 +353,7 @@ def filter_and_smooth(problem: Problem, reference: np.ndarray, used: np.ndarray,
         c = p_prev @ step.T @ np.linalg.inv(p_bar)
         xs = x_prev + c @ (xs - dx_bar)
         ps = es.symmetrize(p_prev + c @ (ps - p_bar) @ c.T)
-    state_final = problem.trajectory(reference[:6], np.array([t_prev]))[0][0]
+    state_final = problem.trajectory(reference[:6], np.array([t_prev]), _deviations(problem, reference)).states[0]
     z_final = np.concatenate([state_final, reference[6:]]) + dx
     return SmootherResult(reference + xs, ps, z_final, stages[-1][4], t_prev)
 

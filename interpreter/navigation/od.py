@@ -6,9 +6,10 @@ event's state and covariance as the a priori.
 
 The data arc is ballistic from the initial event in the mission's propagator: observations after
 the first maneuver are refused (a maneuver's execution is no parameter of the batch). Solve-for
-and consider parameters are the measurement parameters the scenario declares (a measurement's
-`bias`, a station's `location_sigma`), by their partition; dynamic parameters (`gm_sigma`,
-`ephemeris_sigma`) are not estimated and are named in a warning. The run then flies on from the
+and consider parameters are the uncertain parameters the scenario declares, by their partition:
+measurement ones (a measurement's `bias`, a station's `location_sigma`) and dynamic ones (a body's
+`gm_sigma` and `ephemeris_sigma`, whose Θ columns are central differences of flights in worlds
+moved by ±δ, `difference_step`). The run then flies on from the
 estimate, so its trajectory is the reconstructed one and the events after the arc (a midcourse)
 act on what OD delivered.
 """
@@ -21,7 +22,7 @@ import numpy as np
 
 from mis.grammar.diagnostics import Diagnostic
 from mis.interpreter.frontend.model.scenario import Scenario
-from mis.interpreter.navigation.covariance import instrument, main_schedules, parameters
+from mis.interpreter.navigation.covariance import difference_step, instrument, main_schedules, parameters
 from mis.stdlib import catalog
 from mis.stdlib import orbit_determination as od
 from mis.stdlib.frames import earth_fixed_and_rate
@@ -66,9 +67,9 @@ class OdLayer:
                                                      self.instruments[k].sigma, k))
         self.observations.sort(key=lambda o: o.et)
         params = [p for p in parameters(s, self.schedules) if p.partition != "ignore"]
-        self.dynamic = [p.name for p in params if p.dynamic]
-        self.solve_for = tuple((p.name, p.sigma) for p in params if not p.dynamic and p.partition == "solve_for")
-        self.consider = tuple((p.name, p.sigma) for p in params if not p.dynamic and p.partition == "consider")
+        self.dynamic = tuple((p.name, difference_step(ctx.env, p.name, p.body)) for p in params if p.dynamic)
+        self.solve_for = tuple((p.name, p.sigma) for p in params if p.partition == "solve_for")
+        self.consider = tuple((p.name, p.sigma) for p in params if p.partition == "consider")
         edits = [sched.edit_sigma for sched in self.schedules if sched.edit_sigma is not None]
         self.edit_sigma = min(edits) if edits else DEFAULT_EDIT_SIGMA
         self.earth: dict[float, tuple[np.ndarray, np.ndarray]] = {}
@@ -84,8 +85,12 @@ class OdLayer:
         return od.Modelled(got.value, got.h, got.partials)
 
     def problem(self, t0: float, x0: np.ndarray, p0: np.ndarray) -> od.Problem:
+        ctx = self.ctx
+        trajectory = od.chained_trajectory(ctx.propagator, t0, lambda dev: ctx.make_propagator(ctx.env.shifted(dev)),
+                                           self.dynamic)
         return od.Problem(t0, np.asarray(x0, dtype=float), np.asarray(p0, dtype=float)[:6, :6], self.observations,
-                          self.model, od.chained_trajectory(self.ctx.propagator, t0), self.solve_for, self.consider, self.edit_sigma)
+                          self.model, trajectory, self.solve_for, self.consider, self.edit_sigma,
+                          dynamic=tuple(name for name, _ in self.dynamic))
 
     def check_arc(self, t0: float) -> str | None:
         """Why the data cannot be used from t0 (an observation before it, or after a maneuver)."""
@@ -144,7 +149,7 @@ def block(layer: OdLayer, problem: od.Problem, result: od.BatchResult, smooth: o
                      "agrees_within_sigma": bool(np.all(ratio < 1.0))},
         "filter_final": {"et": smooth.t_final, "utc": et_to_iso(smooth.t_final),
                          "values": [float(v) for v in smooth.z_final], "sigma": _sigmas(smooth.p_final, names)},
-        "not_estimated": layer.dynamic,
+        "dynamic": [name for name, _ in layer.dynamic],
     }
 
 

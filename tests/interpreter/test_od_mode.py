@@ -270,3 +270,16 @@ def test_data_past_a_maneuver_is_a_reported_failure(tmp_path):
     assert r.returncode == 3 and "Traceback" not in r.stderr
     failure = json.loads((tmp_path / "out" / "summary.json").read_text())["failure"]
     assert "past a maneuver" in failure["message"]
+
+
+def test_a_gm_is_a_solve_for_parameter_of_od_mode(tmp_path):
+    write_tdm(tmp_path, records(hours=12.0))
+    path = tmp_path / "gm.mis"
+    path.write_text(scenario(extra="body Earth { gm_sigma 5 km^3/s^2 solve_for }"), encoding="utf-8")
+    r = mis("run", str(path), "--out", str(tmp_path / "out"))
+    assert r.returncode == 0, r.stderr
+    block = json.loads((tmp_path / "out" / "summary.json").read_text())["od"]
+    assert block["estimate"]["names"][6] == "gm.Earth" and block["dynamic"] == ["gm.Earth"]
+    sigma = block["covariance"]["sigma_noise"]["gm.Earth"]
+    assert sigma < 5.0 and abs(block["estimate"]["values"][6]) < 3.0 * sigma  # the truth flew GM as assumed
+    assert block["smoother"]["agrees_within_sigma"]

@@ -21,6 +21,7 @@ import numpy as np
 import pytest
 
 from mis.stdlib import measurements as mm
+from mis.stdlib.bodies import BODIES
 from mis.stdlib import orbit_determination as od
 from mis.stdlib.frames import earth_fixed_and_rate
 from mis.stdlib.observations import GroundSite, RangePlugin, RangeRatePlugin
@@ -51,7 +52,7 @@ class Tracking:
         self.instruments = [_instrument(k, st, bias if k == "range" else None)
                             for st in STATIONS for k in ("range", "range_rate")]
         ets = T0 + 1800.0 + step * np.arange(int(hours * 3600.0 / step))
-        states, _ = od.chained_trajectory(PROPAGATOR, T0)(X_TRUE, ets)
+        states = od.chained_trajectory(PROPAGATOR, T0)(X_TRUE, ets).states
         self.earth = {float(t): earth_fixed_and_rate(float(t)) for t in ets}
         self.truth = []  # (et, model index, true value)
         for t, x in zip(ets, states, strict=True):
@@ -129,9 +130,8 @@ def test_batch_and_rts_smoother_agree_within_sigma(short):
     assert np.all(np.abs(smooth.z0 - result.z) < 0.01 * sigma)
     assert np.sqrt(np.diag(smooth.p0)) == pytest.approx(sigma, rel=1e-2)  # (0.1-0.3 %: conditioning)
     # the filter's last estimate, mapped back to t0 along the estimate's STM, is the same solution
-    _, stms = od.chained_trajectory(PROPAGATOR, T0)(result.z, np.array([smooth.t_final]))
-    state, _ = od.chained_trajectory(PROPAGATOR, T0)(result.z, np.array([smooth.t_final]))
-    back = result.z + np.linalg.solve(stms[0], smooth.z_final - state[0])
+    track = od.chained_trajectory(PROPAGATOR, T0)(result.z, np.array([smooth.t_final]))
+    back = result.z + np.linalg.solve(track.stms[0], smooth.z_final - track.states[0])
     assert np.all(np.abs(back - result.z) < 0.01 * sigma)
 
 
@@ -208,3 +208,51 @@ def test_a_solve_for_range_bias_is_recovered():
     assert result.converged and sigma[j] < 0.5 * true_bias  # the data determine it
     assert abs(result.z[j] - true_bias) < 3.0 * sigma[j]
     assert np.all(np.abs(result.z[:6] - X_TRUE) < 3.0 * sigma[:6])
+
+
+def _gm_world(dev):
+    return ConicPropagator("Earth", mu=BODIES["Earth"].gm + dev.get("gm.Earth", 0.0))
+
+
+def _gm_tracking(gm_offset: float, hours: float = 20.0, step: float = 600.0) -> Tracking:
+    """Tracking of the truth flown with GM(Earth) + gm_offset."""
+    global PROPAGATOR
+    saved, PROPAGATOR = PROPAGATOR, _gm_world({"gm.Earth": gm_offset})
+    try:
+        return Tracking(hours=hours, step=step)
+    finally:
+        PROPAGATOR = saved
+
+
+def _gm_problem(tracking: Tracking, rng, x0, partition: str, sigma: float) -> od.Problem:
+    base = tracking.problem(rng, x0)
+    trajectory = od.chained_trajectory(PROPAGATOR, T0, _gm_world, (("gm.Earth", 1e-3 * sigma),))
+    parts = {"solve_for": ((("gm.Earth", sigma),), ()), "consider": ((), (("gm.Earth", sigma),))}[partition]
+    return od.Problem(T0, x0, P0, base.observations, tracking.model, trajectory, *parts, dynamic=("gm.Earth",))
+
+
+def test_a_solve_for_gm_is_recovered():
+    offset, sigma = 2.0, 5.0  # km^3/s^2: GM(Earth) 5e-6 of itself off in the truth
+    tracking = _gm_tracking(offset)
+    rng = np.random.default_rng(6)
+    x0 = _apriori(rng)
+    result = od.batch(_gm_problem(tracking, rng, x0, "solve_for", sigma))
+    s = np.sqrt(np.diag(result.covariance))
+    assert result.converged and result.names[6] == "gm.Earth" and s[6] < offset / 2
+    assert np.all(np.abs(result.z - np.concatenate([X_TRUE, [offset]])) < 3.0 * s)
+    ignored = od.batch(tracking.problem(np.random.default_rng(6), x0))  # GM not estimated: a worse fit
+    sig = np.array([o.sigma for o in tracking.problem(np.random.default_rng(6), x0).observations])
+    rms = [np.sqrt(np.mean((r.postfit.y / sig) ** 2)) for r in (result, ignored)]
+    assert rms[0] == pytest.approx(1.0, rel=0.1) and rms[1] > 1.05 * rms[0]
+
+
+def test_the_consider_share_of_gm_is_the_shift_a_gm_error_causes():
+    sigma = 0.5
+    rng = np.random.default_rng(9)
+    x0 = _apriori(rng)
+    exact, off = _gm_tracking(0.0, 12.0, 1200.0), _gm_tracking(sigma, 12.0, 1200.0)
+    base = od.batch(_gm_problem(exact, np.random.default_rng(9), x0, "consider", sigma))
+    moved = od.batch(_gm_problem(off, np.random.default_rng(9), x0, "consider", sigma))
+    expected = np.sqrt(np.diag(base.consider_share))
+    assert expected[:3].max() > 0.1 * np.sqrt(np.diag(base.covariance))[:3].max()  # it matters
+    assert np.abs(moved.z - base.z) == pytest.approx(expected, rel=0.02, abs=1e-9)

@@ -198,6 +198,10 @@ def expected_diagnostics(text: str, path: str) -> list[tuple]:
     """`mis check`'s diagnostics of a text, as (range, severity, message) an editor shows."""
     from mis.interpreter.frontend.session import check_text
 
+    if path.startswith("file:"):  # a document's URI: its file, whose folder the files it names are in
+        from urllib.parse import unquote, urlparse
+
+        path = unquote(urlparse(path).path)
     out = []
     for d in check_text(text, path).diagnostics:
         if d.span is None:

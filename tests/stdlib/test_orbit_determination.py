@@ -156,7 +156,7 @@ def test_batch_matches_an_independent_scipy_least_squares_fit(short):
     scale = np.sqrt(np.diag(P0))
     fit = least_squares(whitened, x0, x_scale=scale, diff_step=1e-9, xtol=1e-14, ftol=1e-14, gtol=1e-14)
     sigma = np.sqrt(np.diag(result.covariance))
-    assert np.all(np.abs(fit.x - result.z) < 0.02 * sigma)
+    assert np.all(np.abs(fit.x - result.z) < 0.005 * sigma)  # measured: 3e-4
 
 
 def test_an_outlier_pass_is_edited_and_reported(long):

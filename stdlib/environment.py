@@ -8,6 +8,7 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 from dataclasses import dataclass, field, replace
+from typing import Any
 
 import numpy as np
 
@@ -28,6 +29,9 @@ class Environment:
     j2_values: Mapping[str, float] = field(default_factory=dict)  # body -> J2 override
     # the Earth orientation model of the ground stations (mis.stdlib.frames.EARTH_ORIENTATION_MODELS)
     earth_orientation: str = "iau2006"
+    # body -> its spherical-harmonic field (mis.stdlib.gravity_field.ShadrField), from the
+    # scenario's `body NAME { gravity ... }`; the Moon's default is the shipped GL0660B 8 x 8
+    gravity_fields: Mapping[str, Any] = field(default_factory=dict)
 
     def body(self, name: str) -> Body:
         return BODIES[name]
@@ -42,6 +46,18 @@ class Environment:
     def j2(self, name: str) -> float:
         """The unnormalised J2 in force (the scenario's `body` override, else the body table's)."""
         return self.j2_values.get(name, BODIES[name].j2)
+
+    def gravity_field(self, name: str) -> np.ndarray:
+        """The packed non-central field of `name` (mis.stdlib.harmonics.pack): its declared field,
+        else (the Moon) the shipped GL0660B to degree 8."""
+        from mis.stdlib import gravity_field, harmonics
+
+        f = self.gravity_fields.get(name)
+        if f is None:
+            if name != "Moon":
+                raise ValueError(f"{name} has no spherical-harmonic field (declare `gravity` in its body block)")
+            f = gravity_field.shipped()
+        return harmonics.pack(f.gm, f.radius, f.c, f.s, f.degree)
 
     def soi(self, name: str) -> float:
         return self.soi_radii.get(name, soi_radius(name, self.gm(name)))

@@ -6,6 +6,7 @@ acceleration is
     a = -mu_c r/|r|^3 + sum_j mu_j [ (r_j - r)/|r_j - r|^3 - r_j/|r_j|^3 ]      (point masses)
       + sum_z a_zonal,z(r - r_z)                                                  (J2..J4)
       + k_srp (r - r_sun)/|r - r_sun|^3,  k_srp = P_1AU cr A/m AU^2               (cannonball SRP)
+      + R^T a_sh(R (r - r_h))                                                     (a harmonic field)
 
 (STEAP (3.1) about a body: direct and indirect terms). The body positions r_j come from the
 ephemeris' Chebyshev records (SPK type 2), evaluated here: each segment that a body chain
@@ -25,6 +26,12 @@ bodies' figures on the centre (Moon J2 on the Earth, Earth J2 on the Moon) are l
 are below 2e-14 km/s^2 for the Earth-Moon pair (< 1 m over 3 days). The pole of each zonal
 body is a Chebyshev fit of its IAU pole over the arc (built per arc), not held constant.
 
+A spherical-harmonic field (at most one body, h; mis.stdlib.harmonics): the non-central
+acceleration of its fully normalized coefficients, evaluated in the body-fixed frame whose axes
+are the rows of R (ICRF -> body-fixed) and rotated back; its gradient R^T G_sh R, G_sh by
+central differences of a_sh (harmonics.field_gradient). The three axes are Chebyshev fits over
+the arc, kept as three more entries of the pole records after the zonal ones.
+
 Variational equations (STEAP (5.24)-(5.26)): with G = da/dr,
 
     d/dt Phi = [[0, I], [G, 0]] Phi,   d/dt Theta = [[0, I], [G, 0]] Theta + [[0], [da/dmu]],
@@ -43,7 +50,9 @@ the right-hand side 9x slower. `ForceModel` holds them:
 - ``data``: a header (the H_* slots) and tables: segments (SEG_ROW each: offset, records,
   coefficients, ET of the first record, record length, 0 for ``coef`` or 1 for ``coef_all``),
   body chains (CHAIN_ROW each: number of terms, then (segment, sign) pairs), attracting bodies
-  (mu, radius), zonal entries (ZONAL_ROW: body, mu, radius, J0..J4). Body index CENTER (-1) is
+  (mu, radius), zonal entries (ZONAL_ROW: body, mu, radius, J0..J4), the harmonic field
+  (harmonics.pack; its body at H_SH_BODY, its first axis entry of the pole records at
+  H_SH_POLE; H_SH_AT 0 when there is none). Body index CENTER (-1) is
   the integration centre. The bodies of the right-hand side (b < H_NRHS_BODY: the attracting
   ones, then the Sun if only radiation pressure needs it) come first, body b being segment b,
   its whole chain merged into one series;
@@ -60,6 +69,8 @@ from typing import NamedTuple
 import numpy as np
 from numba import njit
 
+from mis.stdlib.harmonics import field_acceleration, field_gradient
+
 AU_KM = 149597870.7
 SRP_1AU = 4.56e-6  # N/m^2, solar radiation pressure at 1 AU
 MAX_CHAIN = 4  # segments in a body's chain relative to the centre (DE421: at most 2 + 2)
@@ -67,9 +78,9 @@ CENTER = -1  # body index of the integration centre
 NONE = -2  # no body
 
 # header slots of ForceModel.data
-H_NSEG, H_NBODY, H_NRHS_BODY, H_NATTRACT, H_NZONAL = 0, 1, 2, 3, 4
+H_NSEG, H_NBODY, H_NRHS_BODY, H_NATTRACT, H_NZONAL, H_SH_AT = 0, 1, 2, 3, 4, 5
 H_MU_C, H_RADIUS_C, H_SRP_K, H_SUN = 6, 7, 8, 9
-H_SEG_AT, H_CHAIN_AT, H_ATTRACT_AT, H_ZONAL_AT = 10, 11, 12, 13
+H_SEG_AT, H_CHAIN_AT, H_ATTRACT_AT, H_ZONAL_AT, H_SH_POLE, H_SH_BODY = 10, 11, 12, 13, 14, 15
 HEADER = 16
 SEG_ROW = 6
 CHAIN_ROW = 1 + 2 * MAX_CHAIN
@@ -94,8 +105,10 @@ class ForceModel(NamedTuple):
 
 
 def pack_data(segments: np.ndarray, chains: np.ndarray, n_rhs_body: int, attract: np.ndarray, mu_c: float,
-              radius_c: float, zonal: np.ndarray, srp_k: float, sun: int) -> np.ndarray:
-    """ForceModel.data from its tables (rows as in the module doc)."""
+              radius_c: float, zonal: np.ndarray, srp_k: float, sun: int,
+              harmonic: np.ndarray | None = None, harmonic_body: int = NONE) -> np.ndarray:
+    """ForceModel.data from its tables (rows as in the module doc); `harmonic` the packed field
+    (harmonics.pack) of body `harmonic_body`, whose axes follow the zonal entries' poles."""
     seg_at = HEADER
     chain_at = seg_at + segments.size
     attract_at = chain_at + chains.size
@@ -105,7 +118,10 @@ def pack_data(segments: np.ndarray, chains: np.ndarray, n_rhs_body: int, attract
         segments.shape[0], chains.shape[0], n_rhs_body, attract.shape[0], zonal.shape[0])
     header[[H_MU_C, H_RADIUS_C, H_SRP_K, H_SUN]] = mu_c, radius_c, srp_k, sun
     header[[H_SEG_AT, H_CHAIN_AT, H_ATTRACT_AT, H_ZONAL_AT]] = seg_at, chain_at, attract_at, zonal_at
-    return np.concatenate([header, segments.ravel(), chains.ravel(), attract.ravel(), zonal.ravel()])
+    tail = np.zeros(0) if harmonic is None else harmonic
+    if harmonic is not None:
+        header[[H_SH_AT, H_SH_POLE, H_SH_BODY]] = zonal_at + zonal.size, zonal.shape[0], harmonic_body
+    return np.concatenate([header, segments.ravel(), chains.ravel(), attract.ravel(), zonal.ravel(), tail])
 
 
 def pack_pole(init: float, intlen: float, records: np.ndarray) -> np.ndarray:
@@ -364,6 +380,40 @@ def acceleration(coef: np.ndarray, data: np.ndarray, pole: np.ndarray, par: np.n
             gxy += dxy
             gxz += dxz
             gyz += dyz
+            unit = unit_at + 3 * (na if b < 0 else b)
+            work[unit] += dax / mu
+            work[unit + 1] += day / mu
+            work[unit + 2] += daz / mu
+    sh_at = int(data[H_SH_AT])
+    if sh_at > 0:  # the harmonic field, in its body-fixed frame (module doc)
+        b = int(data[H_SH_BODY])
+        px, py, pz = rx, ry, rz
+        if b >= 0:
+            at = body_at + 3 * b
+            px, py, pz = rx - work[at], ry - work[at + 1], rz - work[at + 2]
+        e0 = int(data[H_SH_POLE])
+        xx, xy, xz = pole_at(pole, e0, t)
+        yx, yy, yz = pole_at(pole, e0 + 1, t)
+        zx, zy, zz = pole_at(pole, e0 + 2, t)
+        field = data[sh_at:]
+        bx, by, bz = xx * px + xy * py + xz * pz, yx * px + yy * py + yz * pz, zx * px + zy * py + zz * pz
+        _, abx, aby, abz = field_acceleration(field, bx, by, bz)
+        dax = xx * abx + yx * aby + zx * abz
+        day = xy * abx + yy * aby + zy * abz
+        daz = xz * abx + yz * aby + zz * abz
+        ax += dax
+        ay += day
+        az += daz
+        if want_grad:
+            rot = np.array([[xx, xy, xz], [yx, yy, yz], [zx, zy, zz]])
+            g = rot.T @ field_gradient(field, bx, by, bz) @ rot
+            gxx += g[0, 0]
+            gyy += g[1, 1]
+            gzz += g[2, 2]
+            gxy += g[0, 1]
+            gxz += g[0, 2]
+            gyz += g[1, 2]
+            mu = field[0]
             unit = unit_at + 3 * (na if b < 0 else b)
             work[unit] += dax / mu
             work[unit + 1] += day / mu

@@ -6,7 +6,10 @@ direct and indirect terms (STEAP (3.1) written about a body rather than the bary
     a = -mu_c r/|r|^3 + sum_j mu_j [ (r_j - r)/|r_j - r|^3 - r_j/|r_j|^3 ],
 
 optional zonal harmonics (`zonal`: Earth J2..J4, Moon J2, Mars J2, about each body's IAU pole,
-which is fitted by Chebyshev records of 2 days over the arc rather than held constant), and
+which is fitted by Chebyshev records of 2 days over the arc rather than held constant), an
+optional spherical-harmonic field of the Moon (`harmonics [Moon]`: the field of its `gravity`
+declaration, else the shipped GL0660B 8 x 8; mis.stdlib.harmonics, in the principal-axis frame
+whose three axes are fitted as the poles are), and
 optional cannonball solar radiation pressure (`srp`: P (1 AU/d)^2 cr A/m away from the Sun,
 P = 4.56e-6 N/m^2, no shadow). The body positions are evaluated inside the compiled right-hand
 side from the ephemeris' Chebyshev records, each body's chain of segments merged into one
@@ -90,6 +93,7 @@ from mis.stdlib.forces import (
     pack_pole,
     rhs_positions,
 )
+from mis.stdlib.harmonics import moon_pa
 from mis.stdlib.propagators import integrators as ig
 from mis.stdlib.propagators.base import Arc, EventHit, EventSpec, PropagationError, with_impacts
 
@@ -166,6 +170,17 @@ class NBodyPropagator:
                 problems.append(f"{b} has no zonal coefficients (Earth, Moon and Mars have)")
             else:
                 self.zonal.append(b)
+        self.harmonic: str | None = None
+        for b in dict.fromkeys(getattr(params, "harmonics", ())):
+            if b != "Moon":
+                problems.append(f"a spherical-harmonic field acts for the Moon only ({b} has no "
+                                "body-fixed orientation model here)")
+            elif b != self.center and b not in self.bodies:
+                problems.append(f"the harmonic field of {b} needs {b} among the bodies or as the centre")
+            elif b in self.zonal:
+                problems.append(f"{b} is in both `zonal` and `harmonics`: its field already holds J2")
+            else:
+                self.harmonic = b
         self.invalid = "nbody: " + "; ".join(problems) if problems else None
         self.srp = bool(getattr(params, "srp", False))
         self.srp_k = 0.0
@@ -221,22 +236,33 @@ class NBodyPropagator:
                            0.0, 0.0, self.env.j2(b), BODIES[b].j3, BODIES[b].j4] for b in self.zonal],
                          dtype=float).reshape(-1, ZONAL_ROW)
         sun = CENTER if self.center == "Sun" else (table.index("Sun") if "Sun" in table[:n_rhs] else NONE)
+        field, field_body = None, NONE
+        if self.harmonic is not None:
+            field = self.env.gravity_field(self.harmonic)
+            field_body = CENTER if self.harmonic == self.center else table.index(self.harmonic)
         data = pack_data(np.array(rows, dtype=float).reshape(-1, SEG_ROW), chain_rows, n_rhs, attract,
-                         float(self.mu_c), float(self.env.radius(self.center)), zonal, float(self.srp_k), sun)
-        pole = pack_pole(0.0, POLE_RECORD, np.zeros((len(self.zonal), 1, 3, POLE_COEFFICIENTS)))
+                         float(self.mu_c), float(self.env.radius(self.center)), zonal, float(self.srp_k), sun,
+                         field, field_body)
+        pole = pack_pole(0.0, POLE_RECORD, np.zeros((self._pole_entries(), 1, 3, POLE_COEFFICIENTS)))
         coef = merged.coef if merged.coef.size else np.zeros(1)
         coef_all = packed.coef if packed else np.zeros(1)
         self._models[everything] = ForceModel(coef, coef_all, data, pole, np.zeros(0))
         return self._models[everything]
 
-    def _pole_record(self, body: str, index: int) -> np.ndarray:
-        """Chebyshev coefficients (3, POLE_COEFFICIENTS) of the IAU pole over record `index`."""
-        key = (body, index)
+    def _pole_entries(self) -> int:
+        """Entries of the pole records: one per zonal body, then the harmonic body's three axes."""
+        return len(self.zonal) + (3 if self.harmonic is not None else 0)
+
+    def _pole_record(self, body: str, index: int, axis: int = -1) -> np.ndarray:
+        """Chebyshev coefficients (3, POLE_COEFFICIENTS) of the IAU pole over record `index`, or
+        with `axis` 0..2 of that axis of the body-fixed (principal-axis) frame of the harmonic field."""
+        key = (body, index, axis)
         if key not in self._pole_cache:
             n = POLE_COEFFICIENTS
             nodes = np.cos(np.pi * (np.arange(n) + 0.5) / n)
             ets = (index + 0.5 * (nodes + 1.0)) * POLE_RECORD
-            self._pole_cache[key] = _chebyshev_fit(np.array([frames.pole(body, et) for et in ets]))
+            rows = [frames.pole(body, et) if axis < 0 else moon_pa(et)[axis] for et in ets]
+            self._pole_cache[key] = _chebyshev_fit(np.array(rows))
         return self._pole_cache[key]
 
     def force_model(self, t0: float, t1: float, gm_partials: Sequence[str] = (), everything: bool = False
@@ -249,11 +275,12 @@ class NBodyPropagator:
                 raise ValueError(f"GM partial of {b}: {b} is not an attracting body of this propagator")
             par.append(CENTER if b == self.center else self.table[b])
         m = self._static_model(everything)._replace(par=np.array(par, dtype=float))
-        if not self.zonal:
+        if not self._pole_entries():
             return m
         first = math.floor(min(t0, t1) / POLE_RECORD)
         last = math.floor(max(t0, t1) / POLE_RECORD)
-        records = np.array([[self._pole_record(b, i) for i in range(first, last + 1)] for b in self.zonal])
+        entries = [(b, -1) for b in self.zonal] + ([(self.harmonic, k) for k in range(3)] if self.harmonic else [])
+        records = np.array([[self._pole_record(b, i, k) for i in range(first, last + 1)] for b, k in entries])
         return m._replace(pole=pack_pole(first * POLE_RECORD, POLE_RECORD, records))
 
     # -- dynamics, for checks and tools

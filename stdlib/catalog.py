@@ -102,6 +102,9 @@ BUILTIN: tuple[PluginSpec, ...] = (
                   "included).", ("Earth", "Moon", "Sun")),
             Param("zonal", "bodies", "Bodies whose zonal harmonics act, about their IAU pole: Earth "
                   "J2, J3, J4; Moon J2; Mars J2. Each must be the centre or one of `bodies`.", ()),
+            Param("harmonics", "bodies", "Bodies whose spherical-harmonic field acts, in their principal-axis "
+                  "frame: the Moon only, its `gravity` declaration (a PDS SHADR file) or else the shipped "
+                  "GL0660B 8 x 8. The Moon must be the centre or one of `bodies`, and not in `zonal`.", ()),
             Param("srp", "bool", "Cannonball solar radiation pressure (4.56e-6 N/m^2 at 1 AU, no "
                   "shadow) on `srp_area`, `srp_cr`, `srp_mass`.", False),
             Param("srp_area", "area", "Cross-section for solar radiation pressure.", 1e-6, gt=0.0),
@@ -114,6 +117,43 @@ BUILTIN: tuple[PluginSpec, ...] = (
             Param("max_steps", "int", "Step-count guard: the arc stops with a reported failure "
                   "beyond it.", 1_000_000, gt=0),
             Param("wall_time", "duration", "Wall-clock guard for one arc.", 600.0, gt=0.0),
+        ),
+    ),
+    PluginSpec(
+        "propagator", "averaged",
+        "Numerical averaging of the orbital elements (MAESTRO's lunar orbit prediction, mode 6): mean "
+        "elements [a, e cos w, e sin w, i, node, mean argument of latitude] integrated with their rates "
+        "averaged over one revolution by Gauss quadrature (`intervals` x `points`), the forces those of "
+        "`nbody` with the same parameters; an osculating initial state is turned into mean elements by "
+        "MAESTRO's automatic start-up (running means over one revolution). Its states are mean states; "
+        "it gives no STM and locates no geometric events.",
+        "mis.stdlib.propagators.averaged:AveragedPropagator",
+        (
+            Param("center", "body", "The centre the elements are about.", "Moon"),
+            Param("bodies", "bodies", "The bodies whose point-mass gravity acts.", ("Moon", "Earth", "Sun")),
+            Param("zonal", "bodies", "Bodies whose zonal harmonics act (as in `nbody`).", ()),
+            Param("harmonics", "bodies", "Bodies whose spherical-harmonic field acts (as in `nbody`: the Moon).",
+                  ()),
+            Param("intervals", "int", "Equal parts of the revolution in the averaging quadrature (MAESTRO for "
+                  "RAE-B: 3).", 3, gt=0, le=100),
+            Param("points", "int", "Gauss-Legendre points per part (MAESTRO: 6). A field of degree N needs "
+                  "about 2 (N + 2) points per revolution in all.", 6, gt=0, le=40),
+            Param("window", "choice", "`fixed`: the forces held at the epoch over the averaging revolution (the "
+                  "average over the fast angle: smooth mean rates, long steps); `moving`: MAESTRO's window, the "
+                  "forces at each point's time (mean rates that ripple at the orbital frequency, short steps).",
+                  "fixed", choices=("fixed", "moving")),
+            Param("mean_rtol", "float", "Relative error tolerance per step of the mean elements.", 1e-9,
+                  gt=0.0, le=1e-3),
+            Param("srp", "bool", "Cannonball solar radiation pressure (as in `nbody`).", False),
+            Param("srp_area", "area", "Cross-section for solar radiation pressure.", 1e-6, gt=0.0),
+            Param("srp_cr", "float", "Radiation-pressure coefficient.", 1.3, ge=0.0, le=2.0),
+            Param("srp_mass", "mass", "Spacecraft mass for solar radiation pressure.", 1000.0, gt=0.0),
+            Param("rtol", "float", "Relative tolerance of the osculating integration (start-up).", 1e-12,
+                  gt=0.0, le=1e-3),
+            Param("atol", "float", "Absolute tolerance of the osculating integration (km, km/s).", 1e-12, gt=0.0),
+            Param("max_step", "duration", "Largest step, osculating and mean.", 86400.0, gt=0.0),
+            Param("max_steps", "int", "Step-count guard of each integration.", 1_000_000, gt=0),
+            Param("wall_time", "duration", "Wall-clock guard of the osculating integration.", 600.0, gt=0.0),
         ),
     ),
     PluginSpec(

@@ -27,8 +27,9 @@ The acceleration (M&G eq. 3.33) with the normalization ratios folded in, per (n,
 tests/stdlib/test_harmonics.py checks the acceleration against a finite difference of the
 potential and the potential against scipy's associated Legendre functions.
 
-The field's layout (`pack`): [GM, R, N, C_00 .. C_NN (row n: N+1 slots), S_00 .. S_NN], the form
-the compiled force model (mis.stdlib.forces) keeps in its data table.
+The field's layout (`pack`): [GM, R, N, C_00 .. C_NN (row n: N+1 slots), S_00 .. S_NN, then the
+recursion's factors (`_tables`)], the form the compiled force model (mis.stdlib.forces) keeps in
+its data table.
 
 Orientation of the Moon (`moon_pa`): the GRAIL fields are expanded in the lunar principal-axis
 (PA) frame of DE421. mis has no lunar libration angles (the DE ephemerides' librations are in
@@ -70,36 +71,65 @@ def moon_pa(et: float) -> np.ndarray:
 
 def pack(gm: float, radius: float, c, s, degree: int) -> np.ndarray:
     """The field's array (module doc) from coefficient rows c[n][m], s[n][m] to `degree`; the
-    degree-0 and degree-1 terms are set to zero (the central term is the point mass)."""
+    degree-0 and degree-1 terms are set to zero (the central term is the point mass). The
+    recursion's factors follow the coefficients (`_tables`), computed once per field."""
     size = degree + 1
     cc, ss = np.zeros((size, size)), np.zeros((size, size))
     for n in range(2, size):
         for m in range(n + 1):
             cc[n, m], ss[n, m] = c[n][m], s[n][m]
-    return np.concatenate([[gm, radius, float(degree)], cc.ravel(), ss.ravel()])
+    return np.concatenate([[gm, radius, float(degree)], cc.ravel(), ss.ravel(), _tables(degree)])
+
+
+def _tables(degree: int) -> np.ndarray:
+    """The factors of the recursion to degree + 1 (sectoral c_m, a_nm, b_nm) and of the
+    acceleration to `degree` (q1, q2, q3), as in the module doc, each flattened row n."""
+    big = degree + 2
+    sect, a, b = np.zeros(big), np.zeros((big, big)), np.zeros((big, big))
+    for m in range(1, big):
+        sect[m] = math.sqrt((2.0 if m == 1 else 1.0) * (2 * m + 1) / (2.0 * m))
+    for m in range(big):
+        for n in range(m + 1, big):
+            a[n, m] = math.sqrt((2.0 * n - 1) * (2 * n + 1) / ((n - m) * (n + m)))
+            if n - m >= 2:
+                b[n, m] = math.sqrt((2.0 * n + 1) * (n + m - 1) * (n - m - 1) / ((2 * n - 3) * (n + m) * (n - m)))
+    size = degree + 1
+    q1, q2, q3 = np.zeros((size, size)), np.zeros((size, size)), np.zeros((size, size))
+    for n in range(2, size):
+        k = (2.0 * n + 1) / (2 * n + 3)
+        for m in range(n + 1):
+            q3[n, m] = math.sqrt(k * (n + m + 1) * (n - m + 1))
+            q1[n, m] = math.sqrt((0.5 if m == 0 else 1.0) * k * (n + m + 1) * (n + m + 2))
+            q2[n, m] = math.sqrt((2.0 if m == 1 else 1.0) * k * (n - m + 1) * (n - m + 2)) if m > 0 else 0.0
+    return np.concatenate([sect, a.ravel(), b.ravel(), q1.ravel(), q2.ravel(), q3.ravel()])
 
 
 @njit(cache=True, error_model="numpy")
-def _vw(radius: float, x: float, y: float, z: float, nmax: int, v: np.ndarray, w: np.ndarray) -> None:
-    """The normalized V~, W~ to degree nmax (module doc) into v, w of shape (nmax + 1, nmax + 1)."""
+def _vw(field: np.ndarray, x: float, y: float, z: float, v: np.ndarray, w: np.ndarray) -> None:
+    """The normalized V~, W~ to degree N + 1 (module doc) into v, w of shape (N + 2, N + 2)."""
+    radius, nmax = field[1], int(field[2])
+    size, big = nmax + 1, nmax + 2
+    sect = 3 + 2 * size * size
+    a_at = sect + big
+    b_at = a_at + big * big
     r2 = x * x + y * y + z * z
     xr, yr, zr, rho = x * radius / r2, y * radius / r2, z * radius / r2, radius * radius / r2
     v[0, 0] = radius / math.sqrt(r2)
     w[0, 0] = 0.0
-    for m in range(nmax + 1):
+    for m in range(big):
         if m > 0:
-            f = 2.0 if m == 1 else 1.0
-            c = math.sqrt(f * (2 * m + 1) / (2.0 * m))
+            c = field[sect + m]
             v[m, m] = c * (xr * v[m - 1, m - 1] - yr * w[m - 1, m - 1])
             w[m, m] = c * (xr * w[m - 1, m - 1] + yr * v[m - 1, m - 1])
-        for n in range(m + 1, nmax + 1):
-            a = math.sqrt((2.0 * n - 1) * (2 * n + 1) / ((n - m) * (n + m)))
-            v[n, m] = a * zr * v[n - 1, m]
-            w[n, m] = a * zr * w[n - 1, m]
-            if n - m >= 2:
-                b = math.sqrt((2.0 * n + 1) * (n + m - 1) * (n - m - 1) / ((2 * n - 3) * (n + m) * (n - m)))
-                v[n, m] -= b * rho * v[n - 2, m]
-                w[n, m] -= b * rho * w[n - 2, m]
+        if m + 1 < big:
+            a = field[a_at + (m + 1) * big + m]
+            v[m + 1, m] = a * zr * v[m, m]
+            w[m + 1, m] = a * zr * w[m, m]
+        for n in range(m + 2, big):
+            a = field[a_at + n * big + m] * zr
+            b = field[b_at + n * big + m] * rho
+            v[n, m] = a * v[n - 1, m] - b * v[n - 2, m]
+            w[n, m] = a * w[n - 1, m] - b * w[n - 2, m]
 
 
 @njit(cache=True, error_model="numpy")
@@ -107,29 +137,27 @@ def field_acceleration(field: np.ndarray, x: float, y: float, z: float) -> tuple
     """(U, ax, ay, az) of the non-central field at body-fixed (x, y, z) km: potential km^2/s^2,
     acceleration km/s^2, body-fixed axes (module doc)."""
     gm, radius, nmax = field[0], field[1], int(field[2])
-    size = nmax + 1
+    size, big = nmax + 1, nmax + 2
     c_at, s_at = 3, 3 + size * size
-    v = np.empty((nmax + 2, nmax + 2))
-    w = np.empty((nmax + 2, nmax + 2))
-    _vw(radius, x, y, z, nmax + 1, v, w)
+    q1_at = 3 + 2 * size * size + big + 2 * big * big
+    q2_at, q3_at = q1_at + size * size, q1_at + 2 * size * size
+    v = np.empty((big, big))
+    w = np.empty((big, big))
+    _vw(field, x, y, z, v, w)
     u = ax = ay = az = 0.0
-    for n in range(2, nmax + 1):
+    for n in range(2, size):
         for m in range(n + 1):
-            cnm = field[c_at + n * size + m]
-            snm = field[s_at + n * size + m]
-            if cnm == 0.0 and snm == 0.0:
-                continue
+            i = n * size + m
+            cnm = field[c_at + i]
+            snm = field[s_at + i]
             u += cnm * v[n, m] + snm * w[n, m]
-            k = (2.0 * n + 1) / (2 * n + 3)
-            q3 = math.sqrt(k * (n + m + 1) * (n - m + 1))
-            az += q3 * (-cnm * v[n + 1, m] - snm * w[n + 1, m])
+            az -= field[q3_at + i] * (cnm * v[n + 1, m] + snm * w[n + 1, m])
+            q1 = field[q1_at + i]
             if m == 0:
-                q1 = math.sqrt(0.5 * k * (n + 1) * (n + 2))
                 ax -= cnm * q1 * v[n + 1, 1]
                 ay -= cnm * q1 * w[n + 1, 1]
             else:
-                q1 = math.sqrt(k * (n + m + 1) * (n + m + 2))
-                q2 = math.sqrt((2.0 if m == 1 else 1.0) * k * (n - m + 1) * (n - m + 2))
+                q2 = field[q2_at + i]
                 ax += 0.5 * (q1 * (-cnm * v[n + 1, m + 1] - snm * w[n + 1, m + 1])
                              + q2 * (cnm * v[n + 1, m - 1] + snm * w[n + 1, m - 1]))
                 ay += 0.5 * (q1 * (-cnm * w[n + 1, m + 1] + snm * v[n + 1, m + 1])

@@ -9,7 +9,7 @@ from pathlib import Path
 
 from mis.grammar.diagnostics import Diagnostic, Source, has_errors
 from mis.grammar.syntax import Document
-from mis.interpreter.frontend import guards, physical
+from mis.interpreter.frontend import gravity_file, guards, physical
 from mis.interpreter.frontend.files import FilePolicy, FileRefused, read_regular
 from mis.interpreter.frontend.graph import EventGraph, build
 from mis.interpreter.frontend.load import Loaded, load_json, load_text
@@ -84,7 +84,9 @@ def finish(source: Source, loaded: Loaded, policy: FilePolicy | None = None) -> 
     diags = list(loaded.diagnostics)
     graph = None
     if loaded.scenario is not None:
-        scenario, found = resolve(loaded.scenario, policy or FilePolicy.for_scenario(source.path))
+        policy = policy or FilePolicy.for_scenario(source.path)
+        scenario, found = resolve(loaded.scenario, policy)
+        found = [*found, *gravity_file.resolve(scenario, policy)]
         if found or scenario is not loaded.scenario:
             loaded = Loaded(scenario, [*loaded.diagnostics, *found], loaded.document)
             diags.extend(found)

@@ -56,7 +56,7 @@ def actual_environment(s: Scenario, env: Environment) -> Environment:
         return env
     out = Environment(env.ephemeris, {**env.gm_values, **{g.body: g.value for g in w.gm}},
                       {g.body: g.factor for g in w.gm_scale}, env.radii, env.soi_radii, env.window,
-                      env.j2_values)
+                      env.j2_values, gravity_fields=env.gravity_fields)
     offsets = ephemeris_offsets(w)
     return out.shifted(offsets) if offsets else out
 

@@ -12,7 +12,9 @@ Each plot is made when its data exist:
   and the Monte Carlo points (OUT/samples.duckdb);
 - `sigma_<vehicle>`: the 1σ position and velocity knowledge against time (covariance mode);
 - `dv_histogram`: the ΔV of each maneuver over the Monte Carlo samples (OUT/samples.duckdb);
-- `residuals`: measurement residuals with ±3σ bands, per measurement kind.
+- `residuals`: measurement residuals with ±3σ bands, per measurement kind;
+- `evolution_<event>`: an `evolution` event's eccentricity, argument of periapsis and inclination
+  against days, mean (averaged propagator) over osculating (full integration).
 """
 
 from __future__ import annotations
@@ -58,11 +60,11 @@ class Plot:
     figure: Any  # matplotlib.figure.Figure
 
 
-def _figure(ncols: int = 1, nrows: int = 1, **kw: Any) -> tuple[Any, Any]:
+def _figure(ncols: int = 1, nrows: int = 1, figsize: tuple[float, float] = FIGSIZE, **kw: Any) -> tuple[Any, Any]:
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
-    fig = Figure(figsize=FIGSIZE, dpi=DPI, layout="constrained")
+    fig = Figure(figsize=figsize, dpi=DPI, layout="constrained")
     FigureCanvasAgg(fig)
     axes = fig.subplots(nrows, ncols, squeeze=False, **kw)
     return fig, axes.ravel()
@@ -414,12 +416,52 @@ def residual_plot(run: Run) -> Plot:
 # ---- all of them
 
 
+def _series(values: list[Any]) -> np.ndarray:
+    return np.array([np.nan if v is None else v for v in values], dtype=float)
+
+
+def evolution_plot(run: Run, event: dict[str, Any]) -> Plot:
+    """Mean and osculating e, argument of periapsis and inclination of an `evolution` event."""
+    fig, axes = _figure(1, 3, sharex=True, figsize=(10.0, 8.0))
+    mean, osc = event["mean"], event.get("osculating")
+    rows = (("e", "eccentricity"), ("argp_deg", "arg. of periapsis (deg)"),
+            ("i_deg", "inclination (deg)"))
+
+    def values(history: dict[str, Any], key: str) -> np.ndarray:
+        y = _series(history[key])
+        return (y + 180.0) % 360.0 - 180.0 if key == "argp_deg" else y
+
+    for ax, (key, label) in zip(axes, rows, strict=True):
+        if osc is not None:
+            ax.plot(osc["t_days"], values(osc, key), ".", color="0.65", markersize=1.5,
+                    label="osculating (full integration)", gid=f"evolution:osculating:{key}")
+        style = {"linestyle": "none", "marker": ".", "markersize": 3} if key == "argp_deg" else {"linewidth": 1.8}
+        ax.plot(mean["t_days"], values(mean, key), color="tab:blue", label="mean (numerical averaging)",
+                gid=f"evolution:mean:{key}", **style)
+        ax.set_ylabel(label)
+        ax.grid(True, linewidth=0.4)
+    axes[0].set_ylim(bottom=0.0)
+    axes[1].set_ylim(-180.0, 180.0)
+    axes[1].set_yticks(range(-180, 181, 90))
+    _legend(axes[0], loc="upper left")
+    axes[-1].set_xlabel(f"days from {event.get('utc', '')[:10]}")
+    avg = event.get("averaging", {})
+    fig.suptitle(f"{run.summary.get('scenario', '')}: orbit evolution about the {event.get('body', '')} "
+                 f"({avg.get('intervals')} x {avg.get('points')}-point averaging)")
+    return Plot(f"evolution_{event['name']}", f"Orbit evolution ({event['name']})",
+                "Eccentricity, argument of periapsis and inclination to the body's equator against days: the "
+                "mean elements of the averaging propagator (line) over the osculating elements of a full "
+                "integration of the same forces (dots).", fig)
+
+
 def figures(run: Run) -> list[Plot]:
     """Every plot the run's outputs allow."""
     out = trajectory_plots(run)
     for e in run.events:
         if e.get("bplane"):
             out.append(bplane_plot(run, e))
+        if e.get("kind") == "evolution" and e.get("mean"):
+            out.append(evolution_plot(run, e))
     for vehicle, records in run.covariances.items():
         if records:
             out.append(sigma_plot(run, vehicle, records))

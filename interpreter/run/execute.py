@@ -34,6 +34,8 @@ def environment(s: Scenario) -> Environment:
         radii={b.name: b.radius for b in s.bodies if b.radius is not None},
         soi_radii={b.name: b.soi_radius for b in s.bodies if b.soi_radius is not None},
         j2_values={b.name: b.j2 for b in s.bodies if b.j2 is not None},
+        gravity_fields={b.name: b.gravity._field for b in s.bodies
+                        if b.gravity is not None and b.gravity._field is not None},
     )
 
 

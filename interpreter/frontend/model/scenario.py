@@ -9,7 +9,7 @@ from __future__ import annotations
 import math
 from typing import Annotated, Any, ClassVar, Literal, Union
 
-from pydantic import Field, ValidationInfo, field_validator, model_validator
+from pydantic import Field, PrivateAttr, ValidationInfo, field_validator, model_validator
 
 from mis.interpreter.frontend import plugins
 from mis.stdlib import catalog
@@ -103,6 +103,20 @@ class Mission(MisModel):
         1000 * 86400.0, gt=0, description="The longest a run may go looking for a geometric event.")
 
 
+class GravityDecl(MisModel):
+    """A spherical-harmonic gravity field for the body (the Moon), fully normalized, in its
+    principal-axis frame: `gravity "jggrx_0660b_sha.tab" degree 20` reads a PDS SHADR file (read
+    under the scenario's file policy when the scenario is checked); `gravity degree 6` takes the
+    shipped GL0660B (Konopliv et al. 2013) to that degree (at most 8). It acts where a propagator
+    lists the body in `harmonics`."""
+
+    positional: ClassVar = ("file",)
+    file: str | None = Field(None, description="The SHADR `.tab` file (relative to the scenario's folder); "
+                             "none: the shipped GL0660B 8 x 8.")
+    degree: int = Field(8, ge=2, le=360, description="The degree and order the field is read to.")
+    _field: Any = PrivateAttr(None)  # the resolved mis.stdlib.gravity_field.ShadrField
+
+
 class BodyDecl(MisModel):
     """Overrides of a body's constants (the defaults are DE421-consistent)."""
 
@@ -117,6 +131,17 @@ class BodyDecl(MisModel):
     ephemeris_sigma: EphemerisSigma | None = Field(
         None, description="A-priori 1-sigma of the body's ephemeris elements about its primary and their "
         "partition, e.g. `ephemeris_sigma consider { a 1 km; i 1 arcsec }` (STEAP target-body ephemeris).")
+    gravity: GravityDecl | None = Field(None, description="A spherical-harmonic field: `gravity \"field.tab\" "
+                                        "degree 8` (a PDS SHADR file) or `gravity degree 8` (the shipped "
+                                        "GL0660B); the Moon only.")
+
+    @field_validator("gravity")
+    @classmethod
+    def _moon_only(cls, v: GravityDecl | None, info: ValidationInfo) -> GravityDecl | None:
+        if v is not None and info.data.get("name") not in (None, "Moon"):
+            raise ValueError("a spherical-harmonic field is read for the Moon only (its principal-axis "
+                             "orientation is the one mis models)")
+        return v
 
     @field_validator("ephemeris_sigma")
     @classmethod
@@ -677,6 +702,25 @@ class PredictEvent(EventBase):
                                   "central body at the prediction epoch).")
     pole: Literal["ecliptic", "equator"] = Field(
         "ecliptic", description="B-plane reference pole: the J2000 ecliptic (STEAP) or the body's equator.")
+
+
+@event_kind("mis.interpreter.run.handlers.evolution:handle_evolution", modes=("nominal",),
+            skipped="predicts the mean orbit of the nominal over months, which a {mode} run does not need "
+                    "(run it in {modes} mode)")
+class EvolutionEvent(EventBase):
+    """Orbit evolution (MAESTRO mode 6, NASA CR-132924 §2.6): the vehicle's orbit predicted over
+    `span` by the mission's `averaged` propagator (mean elements, from the osculating state here
+    by the automatic start-up) and, with `osculating`, by full integration of the same forces;
+    the histories of the elements about `body` every `step`. The vehicle does not move."""
+
+    kind: Literal["evolution"] = "evolution"
+    span: Duration = Field(gt=0, description="How long to predict, e.g. `span 365 d`.")
+    step: Duration = Field(86400.0, gt=0, description="The interval of the histories.")
+    body: BodyName = Field("Moon", description="The body the elements are about (inclination to its equator).")
+    osculating: bool = Field(True, description="Also integrate the full (osculating) motion with the same "
+                             "forces and report its history beside the mean one.")
+    osculating_step: Duration = Field(1800.0, gt=0, description="The interval of the osculating history "
+                                      "(shorter than an orbit, so that its short-period envelope shows).")
 
 
 @event_kind("mis.interpreter.run.handlers.basic:handle_eigen", modes=("covariance", "simulate"),

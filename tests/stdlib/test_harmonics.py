@@ -146,3 +146,51 @@ def test_principal_axis_frame_is_the_iau_frame_turned_by_the_de421_offset():
 
     earth = r @ Ephemeris("de421").position("Earth", "Moon", et)
     assert abs(math.degrees(math.atan2(earth[1], earth[0]))) < 9.0
+
+
+def _nbody(env, **kw):
+    from types import SimpleNamespace
+
+    from mis.stdlib.propagators.nbody import NBodyPropagator
+
+    p = dict(center="Moon", bodies=("Moon", "Earth", "Sun"), zonal=(), harmonics=("Moon",), srp=False,
+             srp_area=1e-6, srp_cr=1.3, srp_mass=1000.0, rtol=1e-12, atol=1e-12, max_step=86400.0,
+             max_steps=1_000_000, wall_time=600.0)
+    p.update(kw)
+    return NBodyPropagator(SimpleNamespace(**p), env)
+
+
+def test_nbody_adds_the_field_turned_into_icrf_by_the_principal_axis_frame():
+    """nbody's compiled acceleration with `harmonics [Moon]` less the point masses equals
+    R^T a_sh(R r) evaluated here (R = moon_pa at that epoch, not the Chebyshev fit of its axes),
+    and its gradient is the finite difference of its acceleration."""
+    from mis.stdlib.environment import Environment
+    from mis.stdlib.ephemeris import Ephemeris
+
+    env = Environment(Ephemeris("de421"))
+    with_field, without = _nbody(env), _nbody(env, harmonics=())
+    et, r = -837564918.6, np.array([-2120.2, -1473.3, 1178.2])
+    rot = harmonics.moon_pa(et)
+    _, *a_body = harmonics.field_acceleration(env.gravity_field("Moon"), *(rot @ r))
+    got = with_field.acceleration(et, r) - without.acceleration(et, r)
+    assert np.abs(got - rot.T @ np.array(a_body)).max() < 1e-8 * np.linalg.norm(a_body)
+    g = with_field.gradient(et, r)
+    h = 1e-2
+    fd = np.array([(with_field.acceleration(et, r + h * e) - with_field.acceleration(et, r - h * e)) / (2 * h)
+                   for e in np.eye(3)]).T
+    assert np.abs(g - fd).max() < 1e-6 * np.abs(g).max()
+
+
+@pytest.mark.parametrize(("kw", "words"), [
+    ({"harmonics": ("Earth",), "center": "Earth", "bodies": ("Earth", "Moon")}, "for the Moon only"),
+    ({"zonal": ("Moon",)}, "in both `zonal` and `harmonics`"),
+    ({"center": "Earth", "bodies": ("Earth", "Sun")}, "needs Moon among the bodies"),
+])
+def test_nbody_reports_an_unusable_harmonics_choice_when_it_propagates(kw, words):
+    from mis.stdlib.environment import Environment
+    from mis.stdlib.ephemeris import Ephemeris
+    from mis.stdlib.propagators.base import PropagationError
+
+    prop = _nbody(Environment(Ephemeris("de421")), **kw)
+    with pytest.raises(PropagationError, match=words):
+        prop.propagate(-837564918.6, np.array([7000.0, 0, 0, 0, 7.5, 0]), -837564918.6 + 60.0)

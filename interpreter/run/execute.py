@@ -4,6 +4,7 @@ graph. Imports the numeric core (numpy, scipy), so the language server never imp
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -34,9 +35,21 @@ def environment(s: Scenario) -> Environment:
         radii={b.name: b.radius for b in s.bodies if b.radius is not None},
         soi_radii={b.name: b.soi_radius for b in s.bodies if b.soi_radius is not None},
         j2_values={b.name: b.j2 for b in s.bodies if b.j2 is not None},
-        gravity_fields={b.name: b.gravity._field for b in s.bodies
-                        if b.gravity is not None and b.gravity._field is not None},
+        gravity_fields={b.name: _gravity_field(b.gravity) for b in s.bodies if b.gravity is not None},
     )
+
+
+def _gravity_field(g: Any) -> Any:
+    """The coefficients of a `gravity` declaration: read when the scenario was checked (the file
+    policy: interpreter/frontend/gravity_file.py), or the shipped field, which needs no file."""
+    if g._field is not None:
+        return g._field
+    if g.file is None:
+        from mis.stdlib import gravity_field
+
+        return gravity_field.shipped(g.degree)
+    raise ValueError(f"the gravity field file {g.file} was not read: a scenario loaded without its check "
+                     "(such as a Monte Carlo worker's copy) has no file policy to read it under")
 
 
 def make_propagator_for(s: Scenario):

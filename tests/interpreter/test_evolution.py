@@ -8,11 +8,11 @@ import math
 
 import numpy as np
 import pytest
+from scenario_runs import Capture
 
 from mis.interpreter.frontend.session import check_text
 from mis.interpreter.run.execute import run
 from mis.stdlib import gravity_field
-from scenario_runs import Capture
 
 SCENARIO = '''mission "evolution test" {{
   epoch 1973-06-17T11:03:57.184 UTC
@@ -108,3 +108,23 @@ def test_bad_gravity_declarations_are_positioned_diagnostics(tmp_path, gravity, 
 def test_a_field_for_another_body_is_refused():
     checked = check_text(_text().replace("body Moon {", "body Mars {"))
     assert any("for the Moon only" in d.message for d in checked.diagnostics if d.severity == "error")
+
+
+def test_a_copy_loaded_from_the_json_form_keeps_the_declared_field(tmp_path):
+    """A Monte Carlo worker re-loads the scenario from its JSON form, without the check: the
+    shipped field keeps its declared degree; a file that was not read is an error, not the
+    shipped field in its place."""
+    import json
+
+    from mis.interpreter.frontend.load import load_json
+    from mis.interpreter.run.execute import environment
+
+    s = check_text(_text()).loaded.scenario
+    again = load_json(json.dumps(s.model_dump(mode="json", by_alias=True))).scenario
+    assert environment(again).gravity_field("Moon")[2] == 4.0
+    (tmp_path / "field.tab").write_text(gravity_field.shipped_text())
+    s = check_text(_text(gravity='gravity "field.tab" { degree 4 }'), str(tmp_path / "e.mis")).loaded.scenario
+    assert environment(s).gravity_field("Moon")[2] == 4.0
+    again = load_json(json.dumps(s.model_dump(mode="json", by_alias=True))).scenario
+    with pytest.raises(ValueError, match="field.tab was not read"):
+        environment(again)

@@ -21,11 +21,32 @@ singular at e = 0). The perturbing acceleration a_p is the whole force model of 
 the central -mu r/r^3, evaluated by the same compiled code as the `nbody` plugin.
 
 Averaging (§2.6, eq. for the mean rate): dE/dt (mean) = (1/tau) int_{t - tau/2}^{t + tau/2} F(E, s) ds,
-tau = 2 pi/n(a), the elements held constant over the window (the state at s follows the Kepler
-orbit of E with lambda advanced by n (s - t); the bodies and the Moon's rotation move with s).
-The window is split into `intervals` equal parts, each integrated by `points`-point Gauss-Legendre
-quadrature (MAESTRO for RAE-B: 3 intervals of 6 points, 18 force evaluations per revolution). The
-mean elements are integrated by Dormand-Prince 5(4), compiled with the rates (the whole
+tau = 2 pi/n(a), the elements held constant over the revolution, split into `intervals` equal
+parts each integrated by `points`-point Gauss-Legendre quadrature (MAESTRO for RAE-B: 3 x 6, 18
+force evaluations per revolution). Two windows (`window`):
+
+- `moving`, MAESTRO's: the point at s is on the Kepler orbit of E with lambda advanced by n (s - t),
+  and the bodies and the Moon's rotation are taken at s. The window does not cancel the part
+  sinc((k n - m w) tau/2) ~ m w tau/(2 pi k) of each short-period term (w the Moon's rotation or
+  the Earth's motion; 0.6 % x m for RAE-B), nor the quadrature error, and both depend on lambda:
+  the mean rates ripple at the orbital frequency and an adaptive integrator follows the ripple
+  with steps of minutes (RAE-B, 60 days: 4.0 s of CPU against 0.38 s for the full integration).
+- `fixed` (default): the forces at t, the points at fixed phases lambda_q = 2 pi q of the
+  revolution: the average over the fast angle. The mean rates then depend on t only through the
+  slow motion of the bodies and of the Moon's figure, and steps are hours long. Its mean differs
+  from MAESTRO's running mean by the same sinc residue (a first-order, bounded difference:
+  tests/stdlib/test_averaged.py bounds it at 10 % of each element's short-period amplitude).
+
+The quadrature must resolve the harmonics of the orbit that the field excites, up to k ~ N + 1
+for a field of degree N: with the phases fixed, its error is a bias, not a ripple. Measured on
+RAE-B's orbit over 365 days with GL0660B 8 x 8 (bench/averaging.py; largest difference from the
+running means of the full integration, full integration 2.3 s of CPU):
+
+    quadrature        CPU      speed-up   e          i
+    6 x 6, fixed      0.53 s   4.3x       1.4e-6     3.2e-4 deg
+    3 x 6, fixed      0.26 s   8.7x       2.5e-4     6.5e-4 deg   (MAESTRO's 18 points: too few for degree 8)
+
+The mean elements are integrated by Dormand-Prince 5(4), compiled with the rates (the whole
 mean-element integration is one compiled call), with the cubic Hermite interpolant of each step
 as dense output.
 

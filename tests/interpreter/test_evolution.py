@@ -128,3 +128,20 @@ def test_a_copy_loaded_from_the_json_form_keeps_the_declared_field(tmp_path):
     again = load_json(json.dumps(s.model_dump(mode="json", by_alias=True))).scenario
     with pytest.raises(ValueError, match="field.tab was not read"):
         environment(again)
+
+
+def test_mis_run_of_a_bad_gravity_file_exits_1_with_a_positioned_error(tmp_path):
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    (tmp_path / "bad.tab").write_text(" 1738.0, 4902.8, 0.0, 8, 8, 1\n 2, 0, oops, 0.0\n")
+    scenario = tmp_path / "e.mis"
+    text = _text(gravity='gravity "bad.tab" { degree 4 }')
+    scenario.write_text(text)
+    out = subprocess.run([str(Path(sys.executable).parent / "mis"), "run", str(scenario), "--out",
+                          str(tmp_path / "out")], capture_output=True, text=True, timeout=300)
+    assert out.returncode == 1, out.stderr
+    line = next(i for i, s in enumerate(text.splitlines(), 1) if "gravity" in s)
+    assert f"e.mis:{line}:" in out.stderr and "bad.tab:2:8: 'oops' is not a number" in out.stderr
+    assert "Traceback" not in out.stderr

@@ -337,7 +337,15 @@ class AveragedPropagator:
 
     def start_up(self, t0: float, x0: np.ndarray) -> tuple[float, np.ndarray, dict]:
         """(epoch, mean elements there) from the osculating state x0 at t0 (§2.6.2, module doc)."""
-        tau = 2.0 * math.pi * math.sqrt(elements(x0, self.mu)[0] ** 3 / self.mu)
+        el = elements(x0, self.mu)
+        e = math.hypot(el[1], el[2])
+        if not (el[0] > 0.0 and e < 1.0):
+            raise PropagationError(f"averaged: the orbit about {self.center} is not elliptic (a = {el[0]:.1f} km, "
+                                   f"e = {e:.4f}): there is no revolution to average over", t0)
+        if not 1e-6 < el[3] < math.pi - 1e-6:
+            raise PropagationError(f"averaged: an equatorial orbit (i = {math.degrees(el[3]):.6f} deg) has no "
+                                   "node; the elements used here are singular there", t0)
+        tau = 2.0 * math.pi * math.sqrt(el[0] ** 3 / self.mu)
         arc = self.full.propagate(t0, x0, t0 + 1.3 * tau)
         if arc.stopped_by is not None:
             raise PropagationError(f"averaged start-up: the osculating orbit {arc.stopped_by.spec.kind}s "
@@ -410,6 +418,9 @@ class AveragedPropagator:
             return np.asarray(f(t), dtype=float)
 
         e1 = mean(t1)
+        if not np.all(np.isfinite(e1)):
+            raise PropagationError("averaged: the mean elements became non-finite (an orbit through e = 1 or "
+                                   "an equatorial one)", t1)
         rp = e1[0] * (1.0 - math.hypot(e1[1], e1[2]))
         if rp < self.env.radius(self.center):
             raise PropagationError(f"averaged: the mean periapsis ({rp:.1f} km) is inside {self.center}", t1)

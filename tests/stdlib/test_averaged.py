@@ -108,3 +108,12 @@ def test_stm_and_geometric_events_are_refused_with_a_reason(env):
         prop.propagate(ET, X0, ET + 86400.0, stm=True)
     with pytest.raises(PropagationError, match="no periapsis to locate"):
         prop.propagate(ET, X0, ET + 86400.0, events=[EventSpec("periapsis", "Moon")])
+
+
+@pytest.mark.parametrize(("x", "words"), [
+    (np.array([2838.0, 0.0, 0.0, 0.0, 2.0, 0.5]), "not elliptic"),
+    (np.array([2838.0, 0.0, 0.0, 0.0, 1.3, 0.0]), "equatorial orbit"),
+])
+def test_an_orbit_it_cannot_average_is_a_reported_failure(env, x, words):
+    with pytest.raises(PropagationError, match=words):
+        AveragedPropagator(_params(), env).propagate(ET, x, ET + 86400.0)

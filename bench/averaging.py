@@ -40,7 +40,7 @@ def params(intervals: int, points: int) -> SimpleNamespace:
     return SimpleNamespace(center="Moon", bodies=("Moon", "Earth", "Sun"), zonal=(), harmonics=("Moon",),
                            srp=False, srp_area=1e-6, srp_cr=1.3, srp_mass=1000.0, rtol=1e-12, atol=1e-12,
                            max_step=86400.0, max_steps=1_000_000, wall_time=600.0, intervals=intervals,
-                           points=points, mean_rtol=1e-9, window="fixed")
+                           points=points, mean_rtol=1e-9, time_window="fixed")
 
 
 def best(fn, repeats: int) -> tuple[float, object]:

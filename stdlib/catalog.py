@@ -138,7 +138,7 @@ BUILTIN: tuple[PluginSpec, ...] = (
                   "RAE-B: 3).", 3, gt=0, le=100),
             Param("points", "int", "Gauss-Legendre points per part (MAESTRO: 6). A field of degree N needs "
                   "about 2 (N + 2) points per revolution in all.", 6, gt=0, le=40),
-            Param("window", "choice", "`fixed`: the forces held at the epoch over the averaging revolution (the "
+            Param("time_window", "choice", "`fixed`: the forces held at the epoch over the averaging revolution (the "
                   "average over the fast angle: smooth mean rates, long steps); `moving`: MAESTRO's window, the "
                   "forces at each point's time (mean rates that ripple at the orbital frequency, short steps).",
                   "fixed", choices=("fixed", "moving")),

@@ -23,7 +23,7 @@ the central -mu r/r^3, evaluated by the same compiled code as the `nbody` plugin
 Averaging (§2.6, eq. for the mean rate): dE/dt (mean) = (1/tau) int_{t - tau/2}^{t + tau/2} F(E, s) ds,
 tau = 2 pi/n(a), the elements held constant over the revolution, split into `intervals` equal
 parts each integrated by `points`-point Gauss-Legendre quadrature (MAESTRO for RAE-B: 3 x 6, 18
-force evaluations per revolution). Two windows (`window`):
+force evaluations per revolution). Two windows (`time_window`):
 
 - `moving`, MAESTRO's: the point at s is on the Kepler orbit of E with lambda advanced by n (s - t),
   and the bodies and the Moon's rotation are taken at s. The window does not cancel the part
@@ -320,7 +320,7 @@ class AveragedPropagator:
         self.mu = env.gm(self.center)
         self.intervals, self.points = int(params.intervals), int(params.points)
         self.mean_rtol = float(params.mean_rtol)
-        self.moving = params.window == "moving"
+        self.moving = params.time_window == "moving"
         self.max_step = float(params.max_step)
         self.max_mean_steps = int(params.max_steps)
         self.nodes, self.weights = np.polynomial.legendre.leggauss(self.points)

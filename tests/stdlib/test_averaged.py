@@ -5,7 +5,7 @@ Validation (60 days, RAE-B's 2838 km circular orbit at 116.5 deg, GL0660B 8 x 8 
 the mean elements of the averaging agree with the one-revolution running means of the osculating
 elements of the full integration (`nbody`, the same compiled forces) to the method's known error.
 That error is first order in the short-period terms: with the forces held at the epoch over the
-averaging revolution (`window fixed`), the running mean of the osculating elements keeps the
+averaging revolution (`time_window fixed`), the running mean of the osculating elements keeps the
 part of each short-period term (frequency k n - m w_moon, w_moon the Moon's rotation, or the
 Earth's motion) that a window of one revolution does not cancel, |sinc((k n - m w) tau/2)| ~
 m w tau/(2 pi k) = 0.6 % x m for RAE-B; for the degree-8 field (m <= 8) that is at most ~5 % of
@@ -35,7 +35,7 @@ X0 = np.array([-2120.2426783150, -1473.2853552342, 1178.1831072233,
 def _params(**kw):
     p = dict(center="Moon", bodies=("Moon", "Earth", "Sun"), zonal=(), harmonics=("Moon",), srp=False,
              srp_area=1e-6, srp_cr=1.3, srp_mass=1000.0, rtol=1e-12, atol=1e-12, max_step=86400.0,
-             max_steps=1_000_000, wall_time=600.0, intervals=6, points=6, mean_rtol=1e-9, window="fixed")
+             max_steps=1_000_000, wall_time=600.0, intervals=6, points=6, mean_rtol=1e-9, time_window="fixed")
     p.update(kw)
     return SimpleNamespace(**p)
 

@@ -51,7 +51,7 @@ def handle_evolution(ctx: RunContext, node: Node) -> dict[str, Any]:
     seconds = {"mean": time.process_time() - clock}
     out: dict[str, Any] = {"span_days": e.span / 86400.0, "body": e.body, "mean": mean}
     params = ctx.scenario.mission.propagator
-    out["averaging"] = {"intervals": params.intervals, "points": params.points, "window": params.window}
+    out["averaging"] = {"intervals": params.intervals, "points": params.points, "time_window": params.time_window}
     if arc.startup is not None:
         out["averaging"]["startup"] = {"utc": et_to_iso(arc.startup["et"]), "window_s": arc.startup["window_s"]}
     if e.osculating and mean_state:

@@ -51,15 +51,15 @@ def _wrap(d: np.ndarray) -> np.ndarray:
     return d
 
 
-def test_mean_elements_agree_with_running_means_of_full_integration_over_60_days(env):
-    prop = AveragedPropagator(_params(), env)
+def _compare(prop: AveragedPropagator, days: float, checks: tuple[float, ...]) -> tuple[np.ndarray, np.ndarray]:
+    """The largest |mean - running mean| of each element at the `checks` (days) and each element's
+    largest short-period excursion from its running mean there."""
     mu = prop.mu
-    days = 60.0
     arc = prop.propagate(ET, X0, ET + days * 86400.0)
     tau = 2 * math.pi * math.sqrt(elements(X0, mu)[0] ** 3 / mu)
     full = prop.full.propagate(ET, X0, ET + days * 86400.0 + tau)
     errors, amplitudes = [], []
-    for day in (10.0, 20.0, 30.0, 40.0, 50.0, 60.0):
+    for day in checks:
         tc = ET + day * 86400.0
         ts = tc + np.linspace(-0.5 * tau, 0.5 * tau, 401)
         osc = np.array([elements(full.state(t), mu) for t in ts])
@@ -67,13 +67,27 @@ def test_mean_elements_agree_with_running_means_of_full_integration_over_60_days
         running = np.trapezoid(osc, ts, axis=0) / tau
         errors.append(np.abs(_wrap(arc.mean_elements(tc) - running)))
         amplitudes.append(np.abs(_wrap(osc - running).T).max(axis=1))
-    err, amp = np.max(errors, axis=0), np.max(amplitudes, axis=0)
+    return np.max(errors, axis=0), np.max(amplitudes, axis=0)
+
+
+def test_mean_elements_agree_with_running_means_of_full_integration_over_60_days(env):
+    err, amp = _compare(AveragedPropagator(_params(), env), 60.0, (10.0, 20.0, 30.0, 40.0, 50.0, 60.0))
     # a, k, h, i, node: within 10 % of the short-period amplitude (module doc)
     assert np.all(err[:5] < 0.1 * amp[:5]), (err, amp)
     # the eccentricity vector: |d(k, h)| against the growth of e over the 60 days (~7e-4)
     assert math.hypot(err[1], err[2]) < 2e-6
     # lambda: the mean argument of latitude stays within 0.1 deg (the satellite's place on its orbit)
     assert math.degrees(err[5]) < 0.1
+
+
+def test_maestro_moving_window_with_its_3_x_6_points_agrees_too(env):
+    """MAESTRO's own scheme (the forces at each point's time, 3 intervals of 6 points): its
+    quadrature error ripples with the orbit's phase and averages out along the integration, so
+    18 points per revolution suffice here (10 days: its steps are short, module doc)."""
+    err, amp = _compare(AveragedPropagator(_params(intervals=3, points=6, time_window="moving"), env), 10.0,
+                        (5.0, 10.0))
+    assert np.all(err[:5] < 0.1 * amp[:5]), (err, amp)
+    assert math.hypot(err[1], err[2]) < 2e-6 and math.degrees(err[5]) < 0.1
 
 
 def test_without_perturbations_the_mean_elements_stay_the_kepler_ones(env):

@@ -395,6 +395,29 @@ class _FiringGrid:
         return best
 
 
+def retro_fixed_attitude(mu: float, x, t: float, dv: float, ra: float, dec: float, r_d: float, i_d: float, *,
+                         window: tuple[float, float] = (-math.radians(30.0), math.radians(30.0)),
+                         n_grid: int = 41) -> RetroFiring:
+    """MAESTRO's retro fire analysis at one trial attitude (raeb-maestro §1.2 method 1, §3.5): the
+    retro's thrust held at (RA, Dec) of the body-equatorial frame, fired at the anomaly of `window`
+    (about periapsis) with the least post-retro trim (Appendix B's inner problem, `_FiringGrid`).
+    Scanned over a grid of attitudes, its post-retro eccentricity and trim ΔV make the summary
+    contour map of §3.5 from which the flight director isolates the good attitude range.
+
+    Raises ValueError when no firing anomaly of the window is ahead, or when no firing there at this
+    attitude closes the orbit (the trim cost is infinite everywhere).
+    """
+    x = np.asarray(x, float)
+    u = unit_from_ra_dec(ra, dec)
+    cost, nu = _FiringGrid(mu, x, t, window, n_grid, r_d, i_d).best(dv * u)
+    if not math.isfinite(cost):
+        raise ValueError(f"at RA {math.degrees(ra):.2f} deg, Dec {math.degrees(dec):.2f} deg no firing within "
+                         f"{math.degrees(window[1]):.0f} deg of periapsis captures into a closed orbit")
+    t_f, x_f = state_at_anomaly(mu, x, t, nu)
+    firing = _fire("fixed_attitude", mu, t_f, x_f, dv * u)
+    return replace(firing, trim=trim_cost(mu, firing.x_after, r_d, i_d))
+
+
 def _attitude_step(payoff: Callable, x_att: np.ndarray, delta: float, floor: float, h: float = 1e-5):
     """Appendix B (10)-(11), corrected: dx = -D J^T (J D J^T)^-1 e with D = diag(x_i^2) (floored, so
     that a zero right ascension can still move) and e = -delta the payoff error to remove."""

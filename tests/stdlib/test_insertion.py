@@ -17,7 +17,9 @@ from mis.stdlib.insertion import (
     coplanar_insertion,
     nonplanar_insertion,
     optimise_retro,
+    ra_dec,
     retro_at_periapsis,
+    retro_fixed_attitude,
     retro_in_plane_at_radius,
     retro_out_of_plane,
 )
@@ -221,3 +223,49 @@ def test_optimised_retro_needs_no_more_trim_than_the_fixed_strategies():
     assert best.trim.total <= min(costs)
     assert best.trim.total < 0.5 * costs[0]  # well below the early anti-velocity model
     assert np.linalg.norm(best.dv) == pytest.approx(dv, rel=1e-14)  # the fixed impulse, re-aimed
+
+
+def test_fixed_attitude_retro_at_the_anti_velocity_attitude_is_the_periapsis_circle():
+    """§2.6(c)'s circularising retro held at the anti-velocity attitude of periapsis: the least trim
+    into the circle it makes (r_d = r_p, the approach plane) is zero, fired at periapsis."""
+    r_p = MU / (0.7 + math.sqrt(2 * 0.49 - 0.6)) ** 2
+    x0, el = hyperbola(r_p, 0.6, math.radians(110.0), 0.2, 0.4, math.radians(-60.0))
+    x_p = keplerian_to_cartesian(Elements(el.a, el.e, el.i, el.raan, el.argp, 0.0), MU)
+    ra, dec = ra_dec(-x_p[3:])
+    firing = retro_fixed_attitude(MU, x0, 0.0, 0.7, ra, dec, r_p, el.i)
+    assert firing.trim.total < 1e-6  # km/s
+    assert abs(math.remainder(cartesian_to_keplerian(firing.x_before, MU).nu, TWO_PI)) < 1e-3
+    assert firing.elements.e < 1e-6 and firing.attitude == pytest.approx((ra, dec), abs=1e-12)
+
+
+def test_fixed_attitude_retro_fires_where_a_dense_independent_search_finds_the_least_trim():
+    """Off the anti-velocity attitude by 3 deg and 2 deg: the firing point against a brute-force
+    search of 3001 firing anomalies, each state built from the hyperbola's elements (not by
+    stepping along it)."""
+    el = Elements(-7880.09, 1.392407, math.radians(120.335), math.radians(-74.131) % TWO_PI,
+                  math.radians(139.715), math.radians(-60.0))
+    x0 = keplerian_to_cartesian(el, MU)
+    x_p = keplerian_to_cartesian(Elements(el.a, el.e, el.i, el.raan, el.argp, 0.0), MU)
+    ra0, dec0 = ra_dec(-x_p[3:])
+    ra, dec, dv, r_d, i_d = ra0 + math.radians(3.0), dec0 - math.radians(2.0), 0.72, 2838.0, math.radians(116.5)
+    firing = retro_fixed_attitude(MU, x0, 0.0, dv, ra, dec, r_d, i_d)
+    u = np.array([math.cos(dec) * math.cos(ra), math.cos(dec) * math.sin(ra), math.sin(dec)])
+    best = (math.inf, 0.0)
+    for nu in np.linspace(-math.radians(30.0), math.radians(30.0), 3001):
+        x = keplerian_to_cartesian(Elements(el.a, el.e, el.i, el.raan, el.argp, float(nu)), MU)
+        try:
+            cost = trim_cost(MU, x + np.concatenate([np.zeros(3), dv * u]), r_d, i_d).total
+        except ValueError:
+            continue
+        best = min(best, (cost, float(nu)))
+    assert firing.trim.total <= best[0] + 1e-9
+    assert firing.trim.total == pytest.approx(best[0], abs=2e-5)  # the grid samples a kinked minimum
+    nu_fire = cartesian_to_keplerian(firing.x_before, MU).nu
+    assert abs(math.remainder(nu_fire - best[1], TWO_PI)) < math.radians(0.05)
+
+
+def test_fixed_attitude_retro_along_the_velocity_captures_nothing():
+    x0, el = hyperbola(2829.0, 0.6, math.radians(110.0), 0.2, 0.4, math.radians(-60.0))
+    x_p = keplerian_to_cartesian(Elements(el.a, el.e, el.i, el.raan, el.argp, 0.0), MU)
+    with pytest.raises(ValueError, match="no firing within 30 deg"):
+        retro_fixed_attitude(MU, x0, 0.0, 0.7, *ra_dec(x_p[3:]), 2838.0, el.i)

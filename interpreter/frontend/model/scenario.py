@@ -807,9 +807,23 @@ class InsertionEvent(EventBase):
     kind: Literal["insertion"] = "insertion"
     motor: Annotated[str, Ref("motor")] | None = None
     engine: Annotated[str, Ref("engine")] | None = None
-    strategy: Literal["anti_velocity", "out_of_plane", "in_plane", "optimized", "coplanar", "nonplanar"] = "anti_velocity"
+    strategy: Literal["anti_velocity", "out_of_plane", "in_plane", "optimized", "fixed_attitude", "coplanar",
+                      "nonplanar"] = "anti_velocity"
+    attitude: Annotated[tuple[float, float], Dim("angle")] | None = Field(
+        None, description="Strategy `fixed_attitude`: the solid retro's thrust direction, right ascension and "
+        "declination in the body's equatorial frame (the frame of the record's `attitude`), `attitude [236, "
+        "-32] deg`; fired where the post-retro trim is least within 30 deg of periapsis (MAESTRO's retro fire "
+        "analysis, for scans of the retro attitude).")
     orbit: OrbitTarget | None = None
     constraints: Constraints | None = Field(None, description=CONSTRAINTS_DOC)
+
+    @model_validator(mode="after")
+    def _attitude_is_fixed_attitude(self) -> InsertionEvent:
+        if (self.attitude is None) != (self.strategy != "fixed_attitude"):
+            raise ValueError("strategy fixed_attitude takes an `attitude [RA, Dec] deg`, and only it does")
+        if self.strategy == "fixed_attitude" and self.motor is None:
+            raise ValueError("strategy fixed_attitude is a solid retro's: give the insertion a `motor`")
+        return self
 
 
 @event_kind("mis.interpreter.run.handlers.orbits:handle_trim")

@@ -101,18 +101,34 @@ def _orbit_radius_inclination(o: OrbitTarget | None) -> tuple[float | None, floa
 
 def _retro(e: InsertionEvent, mu: float, x: np.ndarray, t: float, dv: float, r_d: float | None,
            i_d: float | None) -> insertion.RetroFiring:
-    """MAESTRO's solid-retro strategies on the approach hyperbola."""
-    if e.strategy == "anti_velocity":
-        return insertion.retro_at_periapsis(mu, x, t, dv)
-    if e.strategy == "out_of_plane":
-        return insertion.retro_out_of_plane(mu, x, t, dv, i_d)
-    if r_d is None or i_d is None:
-        raise Failure(f"strategy '{e.strategy}' needs the target orbit's radius and inclination", t, e.name)
-    if e.strategy == "in_plane":
-        return insertion.retro_in_plane_at_radius(mu, x, t, dv, r_d, i_d=i_d)
-    if e.strategy == "optimized":
-        return insertion.optimise_retro(mu, x, t, dv, r_d, i_d)
-    raise Failure(f"strategy '{e.strategy}' is for an engine, not a solid motor", t, e.name)
+    """MAESTRO's solid-retro strategies on the approach hyperbola, by name (`RETRO_STRATEGIES`)."""
+    solve = RETRO_STRATEGIES.get(e.strategy)
+    if solve is None:
+        raise Failure(f"strategy '{e.strategy}' is for an engine, not a solid motor", t, e.name)
+    try:
+        return solve(e, mu, x, t, dv, r_d, i_d)
+    except ValueError as exc:
+        raise Failure(f"insertion '{e.name}': {exc}", t, e.name) from None
+
+
+def _targeted(solve):
+    """A strategy that needs the target orbit's radius and inclination."""
+    def run(e: InsertionEvent, mu: float, x: np.ndarray, t: float, dv: float, r_d, i_d) -> insertion.RetroFiring:
+        if r_d is None or i_d is None:
+            raise Failure(f"strategy '{e.strategy}' needs the target orbit's radius and inclination", t, e.name)
+        return solve(e, mu, x, t, dv, r_d, i_d)
+    return run
+
+
+RETRO_STRATEGIES = {
+    "anti_velocity": lambda e, mu, x, t, dv, r_d, i_d: insertion.retro_at_periapsis(mu, x, t, dv),
+    "out_of_plane": lambda e, mu, x, t, dv, r_d, i_d: insertion.retro_out_of_plane(mu, x, t, dv, i_d),
+    "in_plane": _targeted(lambda e, mu, x, t, dv, r_d, i_d: insertion.retro_in_plane_at_radius(
+        mu, x, t, dv, r_d, i_d=i_d)),
+    "optimized": _targeted(lambda e, mu, x, t, dv, r_d, i_d: insertion.optimise_retro(mu, x, t, dv, r_d, i_d)),
+    "fixed_attitude": _targeted(lambda e, mu, x, t, dv, r_d, i_d: insertion.retro_fixed_attitude(
+        mu, x, t, dv, e.attitude[0], e.attitude[1], r_d, i_d)),
+}
 
 
 def _impulsive(e: InsertionEvent, mu: float, x: np.ndarray, t: float) -> insertion.Insertion:

@@ -11,6 +11,7 @@ Each plot is made when its data exist:
   the 1σ and 3σ ellipses of the control (delivery) and knowledge covariances (covariance mode),
   and the Monte Carlo points (OUT/samples.duckdb);
 - `sigma_<vehicle>`: the 1σ position and velocity knowledge against time (covariance mode);
+- `estimation_error_<vehicle>`: the simulated estimation error against that σ (simulate mode);
 - `dv_histogram`: the ΔV of each maneuver over the Monte Carlo samples (OUT/samples.duckdb);
 - `residuals`: measurement residuals with ±3σ bands, per measurement kind;
 - `scan_*`: a scan's outputs against its variables, and their contour maps (scan_plots.py).
@@ -404,6 +405,43 @@ def sigma_plot(run: Run, vehicle: str, records: list[dict[str, Any]]) -> Plot:
                 "control covariance, never measurement-updated), events dotted.", fig)
 
 
+def estimation_error_plot(run: Run, vehicle: str, records: list[dict[str, Any]]) -> Plot:
+    """Simulate mode: the filter's estimation error x̂ − x against the σ it claims (STEAP (6.13)):
+    each ICRF component over its own σ with the ±3σ band (top), and the RSS error against the RSS
+    σ, log scale (bottom); position left, velocity right."""
+    fig, axes = _figure(2, 2, sharex=True, figsize=(FIGSIZE[0], FIGSIZE[1] * 1.3))
+    t = _hours(run, [r["et"] for r in records])
+    for col, (err_key, sig_key, scale, unit) in enumerate((
+            ("estimation_error_r_km", "sigma_r_km", 1.0, "km"),
+            ("estimation_error_v_km_s", "sigma_v_km_s", 1e3, "m/s"))):
+        err = np.array([r[err_key] for r in records]) * scale
+        sig = np.array([r[sig_key] for r in records]) * scale
+        top, bottom = axes[col], axes[2 + col]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            ratio = np.where(sig > 0, err / sig, np.nan)
+        for k, axis in enumerate("xyz"):
+            top.plot(t, ratio[:, k], linewidth=0.9, marker=".", markersize=2, label=f"{axis}")
+        for level in (-3.0, 3.0):
+            top.axhline(level, color="tab:red", linestyle="--", linewidth=1.0,
+                        label="±3σ" if level > 0 else None)
+        top.set_ylabel(f"{'position' if col == 0 else 'velocity'} error / σ")
+        bottom.plot(t, np.linalg.norm(err, axis=1), color="k", linewidth=1.2, label="|x̂ − x|")
+        bottom.plot(t, 3.0 * np.linalg.norm(sig, axis=1), color="tab:red", linestyle="--", linewidth=1.0,
+                    label="3σ RSS")
+        bottom.set_yscale("log")
+        bottom.set_ylabel(f"RSS error ({unit})")
+        bottom.set_xlabel("time from start (h)")
+        for ax in (top, bottom):
+            ax.grid(True, linewidth=0.4)
+            _event_lines(ax, run)
+            _legend(ax, loc="lower right")
+    fig.suptitle(f"{run.summary.get('scenario', '')}: {vehicle} estimation error against its σ (ICRF, "
+                 "simulated truth)")
+    return Plot(f"estimation_error_{vehicle}", f"Estimation error of {vehicle}",
+                "Simulate mode: the filter's estimate minus the simulated truth, each component over the "
+                "filter's own σ with the ±3σ band, and the RSS error against 3σ RSS; events dotted.", fig)
+
+
 def histogram_bins(values: Any) -> tuple[int, tuple[float, float]]:
     """Bins and range of a histogram of `values` that any spread allows: values alike to within
     a few ulps (a burn without dispersion) get a centred range of +-0.1 % (at least 1e-6), where
@@ -597,6 +635,9 @@ def figures(run: Run) -> list[Plot]:
     for vehicle, records in run.covariances.items():
         if records:
             out.append(sigma_plot(run, vehicle, records))
+        errors = [r for r in records if "estimation_error_r_km" in r]
+        if errors:
+            out.append(estimation_error_plot(run, vehicle, errors))
     dvs = {name: list(entry["dv_m_s"]) for name, entry in ((run.samples or {}).get("events") or {}).items()
            if entry and entry.get("dv_m_s")}
     if dvs:

@@ -53,7 +53,8 @@ COVARIANCE: dict[str, Any] = {
                    "control covariance P_control, and the 1-sigma of the augmented parameters; with a "
                    "`world actual`, the actual second moment P_actual = E[x~ x~^T] and mean mean_actual = "
                    "E[x~] of the filter's estimation error x~ = x^ - x and their root-mean-square sigmas "
-                   "(generalized covariance, STEAP ch. 8).",
+                   "(generalized covariance, STEAP ch. 8); in simulate mode the simulated estimation error "
+                   "x^ - x itself (estimation_error_r_km, estimation_error_v_km_s).",
     "type": "object",
     "properties": {
         "et": {"type": "number"},
@@ -71,6 +72,8 @@ COVARIANCE: dict[str, Any] = {
         "sigma_actual_v_km_s": _VEC3,
         "sigma_rss_actual_r_km": {"type": "number"},
         "sigma_rss_actual_v_km_s": {"type": "number"},
+        "estimation_error_r_km": _VEC3,
+        "estimation_error_v_km_s": _VEC3,
     },
     "required": ["et", "utc", "P", "sigma_r_km", "sigma_v_km_s"],
 }

@@ -132,6 +132,10 @@ class CovarianceMode(NominalMode):
     def covariance(self) -> CovarianceLayer | None:
         return self.nav if self.nav.started else None
 
+    def covariance_record(self, et: float, x: np.ndarray) -> dict[str, Any]:
+        """The `/covariance` record of the vehicle at `et` (nominal state `x`)."""
+        return self.nav.record(et)
+
     def _sigmas(self) -> dict[str, Any]:
         out = self.nav.state_sigmas()
         actual = self.nav.actual
@@ -164,6 +168,15 @@ class SampleMode(CovarianceMode):
 
     def estimate(self, x: np.ndarray) -> np.ndarray:
         return x + self.sample.dx_hat[:6]
+
+    def covariance_record(self, et: float, x: np.ndarray) -> dict[str, Any]:
+        """With the simulated truth: the estimation error x̂ − x (STEAP (6.13)), which the σ beside it
+        should bound (`estimation_error_<vehicle>` plot)."""
+        record = self.nav.record(et)
+        if self.sample.x_actual is not None:
+            err = self.sample.deviations(x)["estimation_error"]
+            record["estimation_error_r_km"], record["estimation_error_v_km_s"] = err["r_km"], err["v_km_s"]
+        return record
 
     def actual_state(self, x: np.ndarray) -> np.ndarray:
         return self.sample.x_actual

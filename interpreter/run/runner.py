@@ -285,8 +285,9 @@ class Runner:
         if reference is not None:
             sample.offset = v.x - reference
         if nav is not None:
+            record = self.ctx.strategy.covariance_record(t, v.x)
             for r in self.recorders:
-                r.covariance(v.name, nav.record(t))
+                r.covariance(v.name, record)
 
     def _measure(self, et: float) -> None:
         v, nav, sample = self.ctx.vehicle, self.ctx.strategy.nav, self.ctx.strategy.sample
@@ -307,8 +308,9 @@ class Runner:
             if shift:
                 v.x = v.x + np.array(shift["shift_km"] + shift["shift_km_s"])
         if records:
+            record = self.ctx.strategy.covariance_record(et, v.x)
             for r in self.recorders:
-                r.covariance(v.name, nav.record(et))
+                r.covariance(v.name, record)
 
     def _execute(self, nodes: list[Node]) -> None:
         for node in nodes:

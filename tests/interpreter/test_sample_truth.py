@@ -95,3 +95,28 @@ def test_montecarlo_summary_has_the_actual_and_error_statistics(tmp_path):
     term = block["events"]["terminate"]
     assert term["elements"]["rp_km"]["n"] == 4 and term["elements_error"]["r_km"]["n"] == 4
     assert block["final"]["elements"]["r_km"]["mean"] == pytest.approx(term["elements"]["r_km"]["mean"])
+
+
+def test_covariance_records_carry_the_simulated_estimation_error_which_their_sigma_bounds():
+    """Simulate mode's `/covariance` records carry x̂ − x (estimation_error_*): the last one equals
+    the final state's estimated − actual (the labelled final state, a separate path), and over
+    the tracked arc the error stays inside the record's own 3σ on at least 95 % of the
+    component-records (the filter's claimed σ against the simulated truth)."""
+    from tests.interpreter.scenario_runs import Capture
+
+    rec = Capture()
+    r = run(checked_scenario(COAST), "simulate", None, [rec], seed=11)
+    assert r.status == "ok", r.failure
+    records = rec.covariances["sc"] if "sc" in rec.covariances else next(iter(rec.covariances.values()))
+    assert all("estimation_error_r_km" in x for x in records)
+    f = r.final
+    assert records[-1]["estimation_error_r_km"] == pytest.approx(
+        list(np.array(f["estimated_r_km"]) - np.array(f["r_km"])), abs=1e-7)
+    ratios = np.array([np.array(x["estimation_error_r_km"] + x["estimation_error_v_km_s"])
+                       / np.array(x["sigma_r_km"] + x["sigma_v_km_s"]) for x in records])
+    assert len(records) > 40
+    assert np.mean(np.abs(ratios) < 3.0) >= 0.95
+    # covariance mode has no truth, so no error
+    cov = Capture()
+    run(checked_scenario(COAST), "covariance", None, [cov])
+    assert not any("estimation_error_r_km" in x for x in cov.records)

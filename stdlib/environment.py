@@ -32,6 +32,8 @@ class Environment:
     # body -> its spherical-harmonic field (mis.stdlib.gravity_field.ShadrField), from the
     # scenario's `body NAME { gravity ... }`; the Moon's default is the shipped GL0660B 8 x 8
     gravity_fields: Mapping[str, Any] = field(default_factory=dict)
+    # added to the propagator's radiation-pressure coefficient srp_cr: the dynamic parameter "srp.cr"
+    srp_cr_delta: float = 0.0
 
     def body(self, name: str) -> Body:
         return BODIES[name]
@@ -75,13 +77,18 @@ class Environment:
         "ephem.<Body>.<element>" offsets the body's osculating elements about its primary (a, e, i,
         raan, argp, mean_anomaly; STEAP PLND/MUND): the ephemeris is refit with the body at
         r(elements(t) + δ) (mis.stdlib.ephemeris_elements), the Earth–Moon barycentre kept; with
-        a `window`, on the records that overlap it only (outside, the body is not moved)."""
+        a `window`, on the records that overlap it only (outside, the body is not moved).
+
+        "srp.cr" adds delta to the propagator's radiation-pressure coefficient `srp_cr`."""
         gm_values, gm_scales = dict(self.gm_values), dict(self.gm_scales)
         offsets: dict[str, np.ndarray] = {}
+        srp_cr_delta = self.srp_cr_delta
         for name, delta in deltas.items():
             kind, _, body = name.partition(".")
             body, _, element = body.partition(".")
-            if kind == "gm" and body in BODIES and not element:
+            if name == "srp.cr":
+                srp_cr_delta += delta
+            elif kind == "gm" and body in BODIES and not element:
                 gm_values[body] = self.gm(body) + delta
                 gm_scales.pop(body, None)  # gm_values now holds the scaled value
             elif kind == "ephem" and body in BODIES and element in ephemeris_elements.ELEMENTS:
@@ -91,4 +98,5 @@ class Environment:
         ephemeris = self.ephemeris
         if offsets:
             ephemeris = ephemeris_elements.offset_ephemeris(ephemeris, offsets, self.window)
-        return replace(self, ephemeris=ephemeris, gm_values=gm_values, gm_scales=gm_scales)
+        return replace(self, ephemeris=ephemeris, gm_values=gm_values, gm_scales=gm_scales,
+                       srp_cr_delta=srp_cr_delta)

@@ -57,6 +57,8 @@ def parameters(s: Scenario, schedules: list[Schedule] | None = None) -> list[Par
     """Every uncertain parameter the scenario declares, with its prior and partition; measurement
     biases of `schedules` only (default: the main vehicle's)."""
     out: list[Parameter] = []
+    if s.mission.srp_cr_sigma is not None:
+        out.append(Parameter("srp.cr", s.mission.srp_cr_sigma.sigma, s.mission.srp_cr_sigma.partition, True))
     for b in s.bodies:
         if b.gm_sigma is not None:
             out.append(Parameter(f"gm.{b.name}", b.gm_sigma.sigma, b.gm_sigma.partition, True, b.name))
@@ -78,11 +80,13 @@ def parameters(s: Scenario, schedules: list[Schedule] | None = None) -> list[Par
 
 
 def difference_step(env: Environment, name: str, body: str) -> float:
-    """The step δ of the central differences for a dynamic parameter: 1e-7 of the GM, or an
+    """The step δ of the central differences for a dynamic parameter: 1e-7 of the GM, an
     element offset that moves the body by about 1e-7 of its distance (1e-7 of a, 1e-7 in e,
-    1e-7 rad in the angles)."""
+    1e-7 rad in the angles), or 0.05 in the radiation-pressure coefficient."""
     if name.startswith("ephem."):
         return 1e-7 * BODIES[body].a_parent if name.endswith(".a") else 1e-7
+    if name == "srp.cr":
+        return 0.05  # the acceleration is linear in Cr: a large step loses nothing and beats the integrator's noise
     return max(env.gm(body) * 1e-7, 1e-9)
 
 

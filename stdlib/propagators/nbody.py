@@ -185,7 +185,7 @@ class NBodyPropagator:
         self.srp = bool(getattr(params, "srp", False))
         self.srp_k = 0.0
         if self.srp:
-            area, cr, mass = params.srp_area, params.srp_cr, params.srp_mass
+            area, cr, mass = params.srp_area, params.srp_cr + env.srp_cr_delta, params.srp_mass
             self.srp_k = P_SRP * cr * area / mass * AU_KM**2  # km^3/s^2 (module doc of forces)
         eph = env.ephemeris
         rhs_bodies = list(self.bodies)

@@ -390,3 +390,21 @@ def test_zonal_harmonics_of_a_body_that_does_not_attract_are_reported_when_propa
     with pytest.raises(PropagationError, match="zonal harmonics of Moon need Moon among the bodies") as err:
         prop.propagate(ET0, X_TLI, ET0 + DAY)
     assert err.value.et == ET0
+
+
+def test_the_radiation_pressure_coefficient_is_a_dynamic_parameter_of_the_environment(env):
+    """Environment.shifted({"srp.cr": δ}) moves the propagator's Cr: the central difference
+    d r(t)/d Cr over 2 h at 1 AU from a weak Sun equals the closed form ½ (a_srp / Cr) t² (the
+    acceleration is constant over the arc), the validation of od's and the filter's Θ
+    column of `srp.cr` (to 1e-3: the integrator's noise at 1.5e8 km)."""
+    area, cr, mass, dt, d = 12e-6, 1.3, 350.0, 7200.0, 0.05  # covariance.difference_step's
+    weak_sun = Environment(env.ephemeris, gm_values={"Sun": 1.0})
+    p = params(center="Sun", bodies=("Sun",), srp=True, srp_area=area, srp_cr=cr, srp_mass=mass)
+    x0 = np.concatenate((149597870.7 * np.array([0.6, -0.8, 0.0]), np.zeros(3)))
+    plus = NBodyPropagator(p, weak_sun.shifted({"srp.cr": d})).propagate(ET0, x0, ET0 + dt).x1
+    minus = NBodyPropagator(p, weak_sun.shifted({"srp.cr": -d})).propagate(ET0, x0, ET0 + dt).x1
+    theta = (plus - minus) / (2 * d)
+    per_cr = 4.56e-6 * (area * 1e6) / mass / 1e3 * x0[:3] / np.linalg.norm(x0[:3])  # km/s^2 per unit Cr
+    assert np.allclose(theta[:3], 0.5 * per_cr * dt**2, rtol=1e-3, atol=1e-12)  # 1.5e8 km at rtol 1e-12
+    assert np.allclose(theta[3:], per_cr * dt, rtol=1e-3, atol=1e-15)
+    assert weak_sun.shifted({"srp.cr": d}).shifted({"srp.cr": d}).srp_cr_delta == pytest.approx(2 * d)

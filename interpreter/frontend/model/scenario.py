@@ -38,6 +38,7 @@ from mis.interpreter.frontend.model.types import (
     Mass,
     Ratio,
     TimeSpec,
+    Uncertain,
     UncertainGM,
     UncertainLength,
     Vec3Acceleration,
@@ -104,6 +105,18 @@ class Mission(MisModel):
         "nominal", description="The default run mode (`mis run --mode` overrides it).")
     max_duration: Duration = Field(
         1000 * 86400.0, gt=0, description="The longest a run may go looking for a geometric event.")
+    srp_cr_sigma: Uncertain | None = Field(
+        None, description="A-priori 1-sigma of the propagator's radiation-pressure coefficient `srp_cr` and "
+        "its partition, e.g. `srp_cr_sigma 0.1 solve_for`: the dynamic parameter `srp.cr` (its Θ column by "
+        "central differences), estimated by the filter or od mode's batch, considered, or drawn in the actual "
+        "world only (`ignore`). Needs `srp true` on the propagator.")
+
+    @model_validator(mode="after")
+    def _srp_cr_sigma_needs_srp(self) -> Mission:
+        if self.srp_cr_sigma is not None and not getattr(self.propagator, "srp", False):
+            raise ValueError("srp_cr_sigma needs the propagator's radiation pressure: `srp true` (with "
+                             "srp_area and srp_mass)")
+        return self
 
 
 class GravityDecl(MisModel):

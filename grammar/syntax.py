@@ -10,9 +10,11 @@ meaning is given by the scenario model (interpreter/frontend/model).
 
 from __future__ import annotations
 
+import os
 import re
 from dataclasses import dataclass, fields
 from functools import lru_cache
+from pathlib import Path
 from typing import Any, Union
 
 from lark import Lark, Token, Transformer, Tree, v_args
@@ -357,14 +359,44 @@ class _KeepNewlines(PostLex):
         return stream
 
 
+def cache_dir() -> Path:
+    """The user's cache folder of mis: $MIS_CACHE_DIR, else $XDG_CACHE_HOME/mis, else ~/.cache/mis.
+    Outside the installed package, so a cache made once survives a non-editable install."""
+    if os.environ.get("MIS_CACHE_DIR"):
+        return Path(os.environ["MIS_CACHE_DIR"])
+    return Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "mis"
+
+
+def _parser_cache(text: str) -> str | bool:
+    """Where lark keeps the analysed LALR tables of this grammar text, this lark and this Python
+    (lark's own cache: it checks the grammar's hash on load and rebuilds on a mismatch or a
+    damaged file), or False when the cache folder cannot be made (then the tables are built)."""
+    import hashlib
+    import sys
+
+    import lark
+
+    key = hashlib.sha256(f"{text}|{lark.__version__}|{sys.version_info[:2]}".encode()).hexdigest()[:20]
+    folder = cache_dir()
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+    except OSError:
+        return False
+    return str(folder / f"grammar-{key}.lark")
+
+
 @lru_cache(maxsize=1)
 def parser() -> Lark:
+    """The LALR parser of grammar/mis.lark; its tables are analysed once per grammar and cached
+    (`_parser_cache`): loading them takes a few ms where building them takes about 70."""
+    text = grammar_text()
     return Lark(
-        grammar_text(),
+        text,
         parser="lalr",
         propagate_positions=True,
         postlex=_KeepNewlines(),
         maybe_placeholders=False,
+        cache=_parser_cache(text),
     )
 
 

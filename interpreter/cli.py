@@ -13,20 +13,53 @@ from __future__ import annotations
 import json
 import os
 import sys
+from collections.abc import Callable
 from enum import Enum
-from importlib.resources import files
+from functools import lru_cache
 from pathlib import Path
-from typing import Annotated
-
-import typer
+from typing import Annotated, Any
 
 from mis import __version__
 from mis.grammar.diagnostics import Diagnostic, Source, render, render_all, to_github_lines, to_json_lines
 
-# Plain (click) help: typer's rich panels print every switch with a `<bool>` value it does not take
-# (`--plots <bool>`, even `--help <bool>`); click's formatter prints switches as switches.
-app = typer.Typer(add_completion=False, no_args_is_help=True, pretty_exceptions_enable=False, rich_markup_mode=None,
-                  help="mis: mission scenarios for lunar and interplanetary mission analysis.")
+# typer is imported when a command other than `mis check` or `mis --version` runs (`_app`): the
+# commands are registered here and added to the typer app when it is built, and their
+# annotations (strings, by the __future__ import) name `typer` only when typer reads them.
+_COMMANDS: list[tuple[Callable[..., Any], dict[str, str]]] = []
+
+
+def _command(name: str | None = None) -> Callable[[Callable[..., Any]], Callable[..., Any]]:
+    def register(fn: Callable[..., Any]) -> Callable[..., Any]:
+        _COMMANDS.append((fn, {"name": name} if name else {}))
+        return fn
+
+    return register
+
+
+@lru_cache(maxsize=1)
+def _app():
+    """The typer app of every command (imports typer, which binds the module's `typer`)."""
+    global typer
+    import typer
+
+    # Plain (click) help: typer's rich panels print every switch with a `<bool>` value it does not take
+    # (`--plots <bool>`, even `--help <bool>`); click's formatter prints switches as switches.
+    app = typer.Typer(add_completion=False, no_args_is_help=True, pretty_exceptions_enable=False,
+                      rich_markup_mode=None, help="mis: mission scenarios for lunar and interplanetary mission analysis.")
+    app.callback()(_main)
+    for fn, options in _COMMANDS:
+        app.command(**options)(fn)
+    return app
+
+
+def __getattr__(name: str) -> Any:
+    """`app` (the typer app) and `typer` are made on first use (PEP 562)."""
+    if name == "app":
+        return _app()
+    if name == "typer":
+        _app()
+        return globals()["typer"]
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 EXIT_OK, EXIT_INPUT, EXIT_USAGE, EXIT_FAILED, EXIT_DIVERGED, EXIT_INTERNAL = 0, 1, 2, 3, 4, 70
 EXIT_DISAGREE = 5
@@ -54,7 +87,7 @@ class CheckFormat(str, Enum):
 
 
 def _err(text: str) -> None:
-    typer.echo(text, err=True)
+    print(text, file=sys.stderr)
 
 
 def _version(value: bool) -> None:
@@ -63,7 +96,6 @@ def _version(value: bool) -> None:
         raise typer.Exit(EXIT_OK)
 
 
-@app.callback()
 def _main(
     version: Annotated[bool, typer.Option("--version", callback=_version, is_eager=True,
                                           help="Print the version and exit.")] = False,
@@ -73,6 +105,8 @@ def _main(
 
 def examples() -> dict[str, Path]:
     """The scenarios shipped with mis, by name."""
+    from importlib.resources import files
+
     root = files("mis.scenarios")
     out = {}
     for entry in root.iterdir():
@@ -85,22 +119,21 @@ def examples() -> dict[str, Path]:
     return out
 
 
-@app.command("examples")
+@_command("examples")
 def list_examples() -> None:
     """List the scenarios shipped with mis (run one with `mis run --example NAME`)."""
     for name, path in sorted(examples().items()):
         typer.echo(f"{name:32s} {path}")
 
 
-AllowRead = Annotated[list[Path] | None, typer.Option(
-    "--allow-read", metavar="DIR", help="A folder outside the scenario's own folder tree that the files the "
-    "scenario names (state opm) may be read from; repeatable.")]
-
-
-SetOption = Annotated[list[str] | None, typer.Option(
-    "--set", metavar="PATH=VALUE", help="Override a scenario field, as if edited in the file: PATH is an event or "
-    "declaration by name then the keys as written (mc1.at, mc1.law, spacecraft.rae_b.mass), VALUE in .mis "
-    "syntax (mc1.at='injection + 10 h'); repeatable (docs/language.md, \"Overrides\").")]
+ALLOW_READ_HELP = ("A folder outside the scenario's own folder tree that the files the scenario names (state opm) "
+                   "may be read from; repeatable.")
+SET_HELP = ("Override a scenario field, as if edited in the file: PATH is an event or declaration by name then the "
+            "keys as written (mc1.at, mc1.law, spacecraft.rae_b.mass), VALUE in .mis syntax "
+            "(mc1.at='injection + 10 h'); repeatable (docs/language.md, \"Overrides\").")
+# annotation aliases as strings: typer.Option is evaluated when typer reads the signatures
+AllowRead = "Annotated[list[Path] | None, typer.Option('--allow-read', metavar='DIR', help=ALLOW_READ_HELP)]"
+SetOption = "Annotated[list[str] | None, typer.Option('--set', metavar='PATH=VALUE', help=SET_HELP)]"
 
 
 def _print_diagnostics(diags: list[Diagnostic], source: Source, checked=None) -> None:
@@ -113,7 +146,7 @@ def _print_diagnostics(diags: list[Diagnostic], source: Source, checked=None) ->
     _err("\n".join(render(d, where) for d, where in checked.place(diags)))
 
 
-@app.command()
+@_command()
 def run(
     file: Annotated[Path | None, typer.Argument(help="The scenario (.mis, or its .json form).")] = None,
     mode: Annotated[Mode | None, typer.Option(help="Run mode (default: the scenario's `mode`).")] = None,
@@ -324,7 +357,7 @@ def _scenario_files(paths: list[Path]) -> tuple[list[Path], list[str]]:
     return found, missing
 
 
-@app.command()
+@_command()
 def check(
     paths: Annotated[list[Path], typer.Argument(help="Scenario files and folders (searched for *.mis).")],
     format: Annotated[CheckFormat, typer.Option(
@@ -334,6 +367,11 @@ def check(
     set_: SetOption = None,
 ) -> None:
     """Validate scenarios against the language and the model; exit 1 if any has an error."""
+    raise typer.Exit(_check(paths, format, allow_read or [], set_ or []))
+
+
+def _check(paths: list[Path], format: CheckFormat, allow_read: list[Path], set_: list[str]) -> int:
+    """`mis check`, without typer (`_fast` calls it directly): prints the report, returns the exit status."""
     from mis.interpreter.frontend.session import check_file
 
     found, missing = _scenario_files(paths)
@@ -342,30 +380,59 @@ def check(
     sources: dict[str, Source] = {}
     checks = {}
     for path in found:
-        checked = check_file(path, allow_read or (), set_ or ())
+        checked = check_file(path, allow_read, set_)
         results.append((str(path), checked.diagnostics))
         sources[str(path)] = checked.source
         checks[str(path)] = checked
     if not found and not missing:
         _err("error: no .mis files found")
-        raise typer.Exit(EXIT_INPUT)
+        return EXIT_INPUT
     errors = sum(1 for _, ds in results for d in ds if d.severity == "error")
     machine = _split_overrides(results, checks)
     if format is CheckFormat.json:
-        typer.echo(to_json_lines(machine))
+        print(to_json_lines(machine))
     elif format is CheckFormat.github:
         annotations = to_github_lines(machine)
         if annotations:
-            typer.echo(annotations)
-        typer.echo(f"checked {len(found)} file(s): {errors} error(s)")
+            print(annotations)
+        print(f"checked {len(found)} file(s): {errors} error(s)")
     else:
         for path, diags in results:
             if diags and path in checks and checks[path].overrides is not None:
-                typer.echo("\n".join(render(d, where) for d, where in checks[path].place(diags)))
+                print("\n".join(render(d, where) for d, where in checks[path].place(diags)))
             elif diags:
-                typer.echo(render_all(diags, sources.get(path, Source("", path))))
-        typer.echo(f"checked {len(found)} file(s): {errors} error(s)")
-    raise typer.Exit(EXIT_INPUT if errors else EXIT_OK)
+                print(render_all(diags, sources.get(path, Source("", path))))
+        print(f"checked {len(found)} file(s): {errors} error(s)")
+    return EXIT_INPUT if errors else EXIT_OK
+
+
+def _fast(argv: list[str]) -> int | None:
+    """`mis --version` and a plain `mis check PATH... [--format F] [--allow-read DIR] [--set X]` without
+    typer (start-up: issue 17); the exit status, or None for anything else (help, a usage error,
+    another command), which typer parses."""
+    if argv == ["--version"]:
+        print(f"mis {__version__}")
+        return EXIT_OK
+    if not argv or argv[0] != "check":
+        return None
+    paths, values = [], {"--format": [], "--allow-read": [], "--set": []}
+    rest = iter(argv[1:])
+    for arg in rest:
+        key, eq, value = arg.partition("=")
+        if key in values:
+            value = value if eq else next(rest, None)
+            if value is None or (value.startswith("-") and not eq):
+                return None
+            values[key].append(value)
+        elif arg.startswith("-"):
+            return None
+        else:
+            paths.append(Path(arg))
+    formats = values["--format"]
+    if not paths or len(formats) > 1 or (formats and formats[0] not in CheckFormat.__members__):
+        return None
+    return _check(paths, CheckFormat(formats[0]) if formats else CheckFormat.human,
+                  [Path(v) for v in values["--allow-read"]], values["--set"])
 
 
 def _split_overrides(results: list[tuple[str, list[Diagnostic]]], checks: dict) -> list[tuple[str, list[Diagnostic]]]:
@@ -382,7 +449,7 @@ def _split_overrides(results: list[tuple[str, list[Diagnostic]]], checks: dict) 
     return out
 
 
-@app.command()
+@_command()
 def schema() -> None:
     """Print the JSON Schema of the scenario model (the JSON form of a scenario)."""
     from mis.interpreter.frontend.model.json_schema import scenario_schema
@@ -390,7 +457,7 @@ def schema() -> None:
     typer.echo(json.dumps(scenario_schema(), indent=2))
 
 
-@app.command()
+@_command()
 def export(
     file: Annotated[Path, typer.Argument(help="The scenario (.mis) for json; a run's output folder (or its "
                                               "run.mcap) for oem.")],
@@ -434,7 +501,7 @@ def _export_oem(path: Path, time_system: str) -> None:
         raise typer.Exit(EXIT_INPUT) from None
 
 
-@app.command("inspect")
+@_command("inspect")
 def inspect_mcap(
     file: Annotated[Path, typer.Argument(help="An MCAP file (a run's run.mcap).")],
     format: Annotated[Format, typer.Option("--format", help="human, or json for tools.")] = Format.human,
@@ -464,7 +531,7 @@ class PlotFormat(str, Enum):
     svg = "svg"
 
 
-@app.command()
+@_command()
 def plot(
     folder: Annotated[Path, typer.Argument(help="A run's output folder (summary.json, run.mcap).")],
     format: Annotated[PlotFormat | None, typer.Option("--format", help="png or svg (default: both).")] = None,
@@ -487,7 +554,7 @@ def plot(
     typer.echo(str(report))
 
 
-@app.command()
+@_command()
 def fmt(
     paths: Annotated[list[Path], typer.Argument(help="Files and folders (searched for *.mis); - for stdin.")],
     check: Annotated[bool, typer.Option("--check", help="Change nothing; exit 1 if one would.")] = False,
@@ -533,7 +600,7 @@ def fmt(
     raise typer.Exit(EXIT_INPUT if failed or (check and changed) else EXIT_OK)
 
 
-@app.command("lsp")
+@_command("lsp")
 def lsp_server(
     tcp: Annotated[int | None, typer.Option("--tcp", help="Serve on this TCP port, not stdio.")] = None,
 ) -> None:
@@ -546,7 +613,10 @@ def lsp_server(
 def main() -> None:
     """Entry point: `mis`. Usage errors exit 2; an internal error never shows a traceback."""
     try:
-        app(standalone_mode=True)
+        status = _fast(sys.argv[1:])
+        if status is not None:
+            sys.exit(status)
+        _app()(standalone_mode=True)
     except SystemExit:
         raise
     except KeyboardInterrupt:

@@ -9,6 +9,7 @@ from __future__ import annotations
 import json
 import re
 from dataclasses import dataclass, field
+from functools import lru_cache
 from typing import Any, get_args, get_origin
 
 from pydantic import TypeAdapter, ValidationError
@@ -120,6 +121,13 @@ def _path(loc: tuple, data: Any) -> tuple:
     return tuple(path)
 
 
+@lru_cache(maxsize=None)
+def _item_adapter(field: str) -> TypeAdapter:
+    """The validator of one item of a list field of the scenario (built once: building it is most
+    of the cost of a check)."""
+    return TypeAdapter(get_args(Scenario.model_fields[field].annotation)[0])
+
+
 def _validate(data: dict, where: _Where, diags: list[Diagnostic]) -> Scenario | None:
     """Validate item by item (each event, station, ...), report every error, and build the
     scenario from the items that are valid, so that the rest of the file (names, times) is
@@ -139,7 +147,7 @@ def _validate(data: dict, where: _Where, diags: list[Diagnostic]) -> Scenario | 
         if info is None or not isinstance(value, list) or get_origin(info.annotation) is not list:
             kept[name] = value
             continue
-        adapter = TypeAdapter(get_args(info.annotation)[0])
+        adapter = _item_adapter(name)
         good: list[Any] = []
         for i, item in enumerate(value):
             try:

@@ -6,6 +6,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from mis.grammar.diagnostics import Diagnostic, Source, has_errors
 from mis.grammar.syntax import Document
@@ -14,7 +15,9 @@ from mis.interpreter.frontend.files import FilePolicy, FileRefused, read_regular
 from mis.interpreter.frontend.graph import EventGraph, build
 from mis.interpreter.frontend.load import Loaded, load_json, load_text
 from mis.interpreter.frontend.opm_state import resolve
-from mis.interpreter.frontend.overrides import Applied, apply
+
+if TYPE_CHECKING:
+    from mis.interpreter.frontend.overrides import Applied
 
 
 @dataclass
@@ -113,6 +116,8 @@ def with_overrides(source: Source, specs: list[str], json_form: bool = False,
                    allow: Sequence[str | Path] = ()) -> Checked:
     """The check of `source` with the overrides `specs` applied to its text (overrides.py): the
     diagnostics of the edited text, each positioned in the file or in the override it comes from."""
+    from mis.interpreter.frontend.overrides import apply  # only for `--set` (start-up)
+
     applied = apply(source, specs)
     if json_form:
         bad = Diagnostic("--set applies to .mis files; edit the JSON form, or run its .mis file",

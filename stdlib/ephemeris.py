@@ -86,6 +86,17 @@ class Segment:
         out[3:] = (c @ dt) * (2.0 / self.intlen)
         return out
 
+    def positions(self, et: np.ndarray) -> np.ndarray:
+        """Positions (n, 3) at the epochs `et` (n,): `state` for many epochs at once, positions only."""
+        n, _, k = self.coefficients.shape
+        index = np.clip(((et - self.init) // self.intlen).astype(int), 0, n - 1)
+        s = 2.0 * (et - self.init - index * self.intlen) / self.intlen - 1.0
+        t = np.empty((len(et), k))
+        t[:, 0], t[:, 1] = 1.0, s
+        for j in range(2, k):
+            t[:, j] = 2.0 * s * t[:, j - 1] - t[:, j - 2]
+        return np.einsum("nik,nk->ni", self.coefficients[index], t)
+
 
 @lru_cache(maxsize=2)
 def _segments(name: str = DEFAULT_EPHEMERIS) -> tuple[dict[tuple[int, int], Segment], float, float]:
@@ -144,6 +155,25 @@ class Ephemeris:
             out += self.segments[key].state(et)
         for key in down[common:]:
             out -= self.segments[key].state(et)
+        return out
+
+    def positions(self, body: str, center: str, et: np.ndarray) -> np.ndarray:
+        """Positions (n, 3) of `body` relative to `center` at the epochs `et` (n,), all inside the
+        span (`state` for many epochs: a recorder drawing the bodies at every record)."""
+        et = np.asarray(et, dtype=float)
+        out = np.zeros((len(et), 3))
+        if body == center or len(et) == 0:
+            return out
+        self.check(float(et.min()))
+        self.check(float(et.max()))
+        up, down = self.chain(body), self.chain(center)
+        common = 0
+        while common < min(len(up), len(down)) and up[common] == down[common]:
+            common += 1
+        for key in up[common:]:
+            out += self.segments[key].positions(et)
+        for key in down[common:]:
+            out -= self.segments[key].positions(et)
         return out
 
     def barycentric(self, body: str, et: float) -> np.ndarray:

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import math
 import re
+from bisect import bisect_right
 from dataclasses import dataclass
 
 SCALES = ("UTC", "TAI", "TT", "TDB")
@@ -106,14 +107,18 @@ def date_of_mjd(mjd: int) -> tuple[int, int, int]:
     return year, month, day
 
 
+_LEAP_STARTS = tuple(r[0] for r in _LEAP_SECONDS)  # both tables are in time order
+_RUBBER_STARTS = tuple(r[0] for r in _RUBBER)
+
+
 def tai_minus_utc(mjd_utc: float) -> float:
     """TAI - UTC in seconds at a UTC epoch given as MJD."""
     if mjd_utc < _RUBBER[0][0]:
         raise EpochError("UTC is not defined before 1961-01-01; give the epoch in TT or TDB")
     if mjd_utc < _LEAP_SECONDS[0][0]:
-        entry = max((r for r in _RUBBER if r[0] <= mjd_utc), key=lambda r: r[0])
+        entry = _RUBBER[bisect_right(_RUBBER_STARTS, mjd_utc) - 1]  # the last entry in force
         return entry[1] + (mjd_utc - entry[2]) * entry[3]
-    return max((r for r in _LEAP_SECONDS if r[0] <= mjd_utc), key=lambda r: r[0])[1]
+    return _LEAP_SECONDS[bisect_right(_LEAP_STARTS, mjd_utc) - 1][1]
 
 
 def _leap_day(mjd: int) -> bool:

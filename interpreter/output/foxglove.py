@@ -179,6 +179,20 @@ class FoxgloveRecorder(QuietRecorder):
                 self._positions[key] = None
         return self._positions[key]
 
+    def _fill(self, body: str, ets: list[float]) -> None:
+        """`_position` of the body at many epochs, evaluated at once (the ephemeris' `positions`)."""
+        todo = np.array([et for et in dict.fromkeys(ets) if (body, et) not in self._positions], dtype=float)
+        if body == self.center or len(todo) == 0:
+            return
+        eph = self.env.ephemeris
+        inside = (todo >= eph.et_min) & (todo <= eph.et_max)
+        try:
+            found = eph.positions(body, self.center, todo[inside])
+        except KeyError:  # not in this ephemeris: _position says None
+            return
+        self._positions.update(((body, float(et)), p) for et, p in zip(todo[inside], found))
+        self._positions.update(((body, float(et)), None) for et in todo[~inside])
+
     # -- the Recorder protocol
     def state(self, vehicle: str, et: float, x: np.ndarray) -> None:
         track = self._tracks.setdefault(vehicle, _Track())
@@ -208,6 +222,8 @@ class FoxgloveRecorder(QuietRecorder):
         if not self._tracks:
             return
         bodies = self.shown_bodies()
+        for b in bodies:
+            self._fill(b, [et for t in self._tracks.values() for et in t.et])
         self._write_frames(bodies)
         t0 = min(t.et[0] for t in self._tracks.values())
         ts0 = stamp(t0, self._log_time)
@@ -245,6 +261,7 @@ class FoxgloveRecorder(QuietRecorder):
             for track in self._tracks.values():
                 et, r, _ = track.arrays()
                 step = max(1, len(et) // 500)  # a coarse look: a sphere of influence spans many records
+                self._fill(body, [float(x) for x in et[::step]])
                 near = [np.linalg.norm(r[i] - p) <= reach for i in range(0, len(et), step)
                         if (p := self._position(body, float(et[i]))) is not None]
                 if any(near):

@@ -15,8 +15,8 @@ MAX_TURN_DEG = 2.0
 MAX_PIECES = 64
 
 
-def _hermite(r0: np.ndarray, v0: np.ndarray, r1: np.ndarray, v1: np.ndarray, dt: float, s: np.ndarray,
-             ) -> np.ndarray:
+def _hermite(r0: np.ndarray, v0: np.ndarray, r1: np.ndarray, v1: np.ndarray, dt: float | np.ndarray,
+             s: np.ndarray) -> np.ndarray:
     s = s[:, None]
     h00, h10 = 2 * s**3 - 3 * s**2 + 1, s**3 - 2 * s**2 + s
     h01, h11 = -2 * s**3 + 3 * s**2, s**3 - s**2
@@ -31,20 +31,25 @@ def _turn_deg(a: np.ndarray, b: np.ndarray) -> float:
 
 
 def dense(et: np.ndarray, r: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Epochs and positions of a smooth path through the records (the records included)."""
+    """Epochs and positions of a smooth path through the records (the records included), every
+    interval at once: interval k is cut into p_k pieces at s = 1/p_k ... 1 of it."""
+    et, r, v = np.asarray(et, dtype=float), np.asarray(r, dtype=float), np.asarray(v, dtype=float)
     if len(et) < 2:
-        return np.asarray(et, dtype=float), np.asarray(r, dtype=float)
-    times, points = [et[:1]], [r[:1]]
-    for k in range(len(et) - 1):
-        dt = float(et[k + 1] - et[k])
-        if dt > 0:
-            pieces = int(np.clip(np.ceil(_turn_deg(r[k], r[k + 1]) / MAX_TURN_DEG), 1, MAX_PIECES))
-            s = np.arange(1, pieces + 1) / pieces
-            times.append(et[k] + s * dt)
-            seg = _hermite(r[k], v[k], r[k + 1], v[k + 1], dt, s)
-            seg[-1] = r[k + 1]
-            points.append(seg)
-    return np.concatenate(times), np.concatenate(points)
+        return et, r
+    dt = np.diff(et)
+    na, nb = np.linalg.norm(r[:-1], axis=1), np.linalg.norm(r[1:], axis=1)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        cos = np.clip(np.einsum("ij,ij->i", r[:-1], r[1:]) / (na * nb), -1.0, 1.0)
+    turn = np.where((na == 0) | (nb == 0), 0.0, np.degrees(np.arccos(cos)))
+    pieces = np.clip(np.ceil(turn / MAX_TURN_DEG), 1, MAX_PIECES).astype(int)
+    pieces[~(dt > 0)] = 0  # a maneuver's two records at one epoch: a break, not an interval
+    k = np.repeat(np.arange(len(dt)), pieces)
+    p = pieces[k]
+    j = np.arange(len(k)) - np.repeat(np.cumsum(pieces) - pieces, pieces) + 1  # 1 ... p_k
+    s = j / p
+    seg = _hermite(r[k], v[k], r[k + 1], v[k + 1], dt[k][:, None], s)
+    seg[j == p] = r[k + 1][j == p]  # each interval ends on its record
+    return np.concatenate((et[:1], et[k] + s * dt[k])), np.concatenate((r[:1], seg))
 
 
 def at(et: np.ndarray, values: np.ndarray, t: np.ndarray) -> np.ndarray:

@@ -86,3 +86,42 @@ def test_a_maneuver_is_a_break_not_an_interval():
     t_dense, r_dense = paths.dense(et, r, v)
     assert np.all(np.diff(t_dense) > 0)  # the repeated epoch is not an interval of zero length
     assert r_dense[-1] == pytest.approx(r[-1])
+
+
+def test_dense_path_breaks_at_a_maneuver_and_cuts_each_interval_by_its_turn():
+    """Two records at one epoch (a maneuver) are a break: no piece between them; an interval whose
+    direction turns by 9 deg is cut into 5 pieces
+    (MAX_TURN_DEG = 2); an interval from a zero radius is one piece."""
+    deg = np.radians
+    r = np.array([[7000.0, 0, 0], [7000 * np.cos(deg(9)), 7000 * np.sin(deg(9)), 0],
+                  [7000 * np.cos(deg(9)), 7000 * np.sin(deg(9)), 0], [0.0, 0, 0], [0.0, 7000, 0]])
+    v = np.array([[0.0, 7.5, 0], [-1.3, 7.4, 0], [-1.4, 7.6, 0], [0.0, 7.5, 0], [-7.5, 0, 0]])
+    et = np.array([0.0, 93.0, 93.0, 200.0, 300.0])
+    t, p = paths.dense(et, r, v)
+    assert list(t) == pytest.approx([0, 93 / 5, 2 * 93 / 5, 3 * 93 / 5, 4 * 93 / 5, 93, 200, 300])
+    assert p[5] == pytest.approx(r[1]) and p[6] == pytest.approx(r[3]) and p[7] == pytest.approx(r[4])
+    assert paths.dense(et[:1], r[:1], v[:1])[1].shape == (1, 3)
+
+
+def test_ephemeris_positions_at_many_epochs_are_jplephem_s():
+    """Ephemeris.positions (the recorder's batch of body positions) against jplephem's own
+    evaluation of DE421, Moon and Sun about the Earth at 300 epochs."""
+    from importlib.resources import files
+
+    from jplephem.spk import SPK
+
+    from mis.stdlib.ephemeris import Ephemeris
+
+    et = 825568136.0 + np.linspace(-3e6, 3e6, 300)
+    kernel = SPK.open(str(files("skyfield_data").joinpath("data/de421.bsp")))
+    jd = (2451545.0, et / 86400.0)  # two-part Julian dates, as jplephem takes them for full precision
+    earth = kernel[3, 399].compute(*jd) + kernel[0, 3].compute(*jd)
+    moon = kernel[3, 301].compute(*jd) - kernel[3, 399].compute(*jd)
+    sun = kernel[0, 10].compute(*jd) - earth
+    kernel.close()
+    eph = Ephemeris()
+    assert np.max(np.abs(eph.positions("Moon", "Earth", et) - moon.T)) < 1e-6
+    assert np.max(np.abs(eph.positions("Sun", "Earth", et) - sun.T)) < 1e-4
+    assert eph.positions("Earth", "Earth", et).shape == (300, 3)
+    with pytest.raises(ValueError):
+        eph.positions("Moon", "Earth", [1e12])

@@ -57,10 +57,11 @@ def analyse(text: str, path: str = "<input>", parser: IncrementalParser | None =
             policy: FilePolicy | None = None) -> Analysis:
     """The analysis of a text, through `mis check`'s pipeline (`session.check_text`); with
     `parser` (the file's incremental parser) the unchanged parts of the last version are not
-    parsed again; the files it names are read under `policy` (default: the text's folder tree,
+    parsed, lowered or validated again; the files it names are read under `policy` (default: the text's folder tree,
     as `mis check`)."""
     document = parser.parse(text) if parser is not None else None
-    checked = check_text(text, path, policy=policy, document=document)
+    checked = check_text(text, path, policy=policy, document=document,
+                         memo=parser.memo if parser is not None else None)
     if document is None:
         document = checked.loaded.document if checked.loaded.document is not None else parse(text)
     return Analysis(text, path, checked, document)

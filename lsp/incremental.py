@@ -7,11 +7,19 @@ with its error recovery of its own. So a version of the file differs from the la
 chunks an edit touched: the others, with or without errors, are taken from the last version's
 cache and moved to where they now are. tests/lsp checks that the Document is always
 `syntax.parse`'s.
+
+The items of a chunk that neither changed nor moved are the same objects as in the last version,
+so the check after the parse takes what it made of them from the file's `memo`
+(interpreter/frontend/lower.py `ItemMemo`): only the items an edit touched are lowered and
+validated again; the names, the event graph and the physical checks, which relate the items, are
+made again from the whole model. tests/lsp/test_lsp_incremental.py checks, over random edits, that
+the diagnostics are always a full `mis check`'s.
 """
 
 from __future__ import annotations
 
 from mis.grammar.syntax import ChunkCache, Document, boundaries, parse_chunks
+from mis.interpreter.frontend.lower import ItemMemo
 
 __all__ = ["IncrementalParser", "boundaries"]
 
@@ -21,6 +29,7 @@ class IncrementalParser:
 
     def __init__(self) -> None:
         self._cache: ChunkCache = {}
+        self.memo = ItemMemo()  # what the check made of the last version's items
 
     def parse(self, text: str) -> Document:
         doc, self._cache = parse_chunks(text, self._cache)

@@ -15,7 +15,7 @@ from typing import Any, get_args, get_origin
 from pydantic import TypeAdapter, ValidationError
 
 from mis.grammar.diagnostics import Diagnostic, Span, has_errors, unknown_name
-from mis.interpreter.frontend.lower import Lowering
+from mis.interpreter.frontend.lower import ItemMemo, Lowering
 from mis.interpreter.frontend.model.base import MisModel, Ref, attach_spans, body_radii, ref_kind
 from mis.interpreter.frontend.model.scenario import Scenario
 from mis.grammar.syntax import MAX_NESTING, Document, parse
@@ -35,17 +35,18 @@ class Loaded:
         return self.scenario is not None and not has_errors(self.diagnostics)
 
 
-def load_text(text: str, document: Document | None = None) -> Loaded:
+def load_text(text: str, document: Document | None = None, memo: ItemMemo | None = None) -> Loaded:
     """`document`, when given, is `text` already parsed (the language server's incremental
-    parse, lsp/incremental.py), so that it is not parsed again."""
+    parse, lsp/incremental.py), so that it is not parsed again; `memo` (the language server's,
+    of the file's last version) spares lowering and validating the items that did not change."""
     if not text.strip():
         return Loaded(None, [Diagnostic("the file is empty; a scenario starts with mission \"TITLE\" { epoch ... }",
                                         Span(1, 1, 1, 1), code="empty")])
     doc = document if document is not None else parse(text)
-    lowering = Lowering()
+    lowering = Lowering(memo)
     data = lowering.document(doc)
     diags = doc.diagnostics + lowering.diagnostics
-    scenario = _validate(data, _Where(lowering.spans, lowering.failed, lowering.units), diags)
+    scenario = _validate(data, _Where(lowering.spans, lowering.failed, lowering.units), diags, memo)
     diags.sort(key=lambda d: (d.span.line, d.span.column) if d.span else (0, 0))
     return Loaded(scenario, _dedupe(diags), doc)
 
@@ -121,6 +122,24 @@ def _path(loc: tuple, data: Any) -> tuple:
     return tuple(path)
 
 
+def _validate_item(name: str, i: int, item: Any, where: _Where, context: dict, memo: ItemMemo | None,
+                   ) -> tuple[Any, list[Diagnostic]]:
+    """The model of item `i` of the list `name` (None if invalid) and its diagnostics."""
+    key = (name, i)
+    found = memo.validated.get(key, item) if memo is not None else None
+    if found is not None:
+        return found[1], found[2]
+    diags: list[Diagnostic] = []
+    try:
+        model = _item_adapter(name).validate_python(item, context=context)
+    except ValidationError as e:
+        _report(e, key, item, where, diags)
+        model = None
+    if memo is not None:
+        memo.validated.put(key, (item, model, diags))
+    return model, diags
+
+
 @lru_cache(maxsize=None)
 def _item_adapter(field: str) -> TypeAdapter:
     """The validator of one item of a list field of the scenario (built once: building it is most
@@ -128,15 +147,20 @@ def _item_adapter(field: str) -> TypeAdapter:
     return TypeAdapter(get_args(Scenario.model_fields[field].annotation)[0])
 
 
-def _validate(data: dict, where: _Where, diags: list[Diagnostic]) -> Scenario | None:
+def _validate(data: dict, where: _Where, diags: list[Diagnostic], memo: ItemMemo | None = None) -> Scenario | None:
     """Validate item by item (each event, station, ...), report every error, and build the
     scenario from the items that are valid, so that the rest of the file (names, times) is
-    still checked and the model is usable by the language server."""
+    still checked and the model is usable by the language server. An item is validated once:
+    the scenario is built from the items' models; `memo` has those of the items unchanged since
+    the last version (interpreter/frontend/lower.py)."""
     kept: dict[str, Any] = {}
     dropped: dict[str, set[str]] = {}  # names of the items left out, so references to them stay quiet
     spans: dict[tuple, Span] = {}
     by_item: dict[tuple, list[tuple[tuple, Span]]] = {}  # (collection, index) -> the item's spans
+    placed: set[int] = set()  # the models whose spans are those of the last version (memo)
     context = {"radii": body_radii(data.get("bodies"))}  # a radius given as an altitude (model/base.py)
+    if memo is not None:
+        memo.radii_are(context["radii"])
     for path, span in where.spans.items():
         if _is_item_path(path, data):
             by_item.setdefault(path[:2], []).append((path, span))
@@ -147,18 +171,18 @@ def _validate(data: dict, where: _Where, diags: list[Diagnostic]) -> Scenario | 
         if info is None or not isinstance(value, list) or get_origin(info.annotation) is not list:
             kept[name] = value
             continue
-        adapter = _item_adapter(name)
         good: list[Any] = []
         for i, item in enumerate(value):
-            try:
-                adapter.validate_python(item, context=context)
-            except ValidationError as e:
-                _report(e, (name, i), item, where, diags)
+            model, found = _validate_item(name, i, item, where, context, memo)
+            diags.extend(found)
+            if model is None:
                 _note_names(name, item, dropped)
                 continue
             for path, span in by_item.get((name, i), ()):  # renumber the spans of the items kept
                 spans[(name, len(good)) + path[2:]] = span
-            good.append(item)
+            if memo is not None and memo.same_place(model, (name, len(good))):
+                placed.add(id(model))
+            good.append(model)
         kept[name] = good
     try:
         scenario = Scenario.model_validate(kept, context=context)
@@ -171,7 +195,7 @@ def _validate(data: dict, where: _Where, diags: list[Diagnostic]) -> Scenario | 
         except ValidationError:
             return None
         spans = {k: v for k, v in spans.items() if k[:1] != ("mission",)}
-    attach_spans(scenario, (), spans)
+    attach_spans(scenario, (), spans, frozenset(placed))
     diags.extend(check_names(scenario, dropped))
     return scenario
 
@@ -346,19 +370,26 @@ def _first_at(node: MisModel) -> str:
     return f"the first is on line {span.line}" if span else ""
 
 
-def _walk_refs(node: Any, spaces: dict[str, list[str]], diags: list[Diagnostic]) -> None:
+@lru_cache(maxsize=None)
+def _ref_fields(cls: type[MisModel]) -> tuple[tuple[str, str | None], ...]:
+    """Each field of a model class with the kind of name it refers to (None: not a reference)."""
+    return tuple((name, ref_kind(info.annotation) or next((m.kind for m in info.metadata if isinstance(m, Ref)), None))
+                 for name, info in cls.model_fields.items())
+
+
+def _walk_refs(node: Any, spaces: dict[str, list[str]], diags: list[Diagnostic],
+               known: dict[str, set[str]] | None = None) -> None:
+    known = known if known is not None else {k: set(v) for k, v in spaces.items()}
     if isinstance(node, MisModel):
-        for name, info in type(node).model_fields.items():
+        for name, kind in _ref_fields(type(node)):
             value = getattr(node, name)
-            kind = ref_kind(info.annotation) or next(
-                (m.kind for m in info.metadata if isinstance(m, Ref)), None)
             if kind is not None and value is not None:
                 values = value if isinstance(value, (list, tuple)) else [value]
                 for v in values:
-                    if isinstance(v, str) and v not in spaces[kind]:
+                    if isinstance(v, str) and v not in known[kind]:
                         diags.append(unknown_name(kind, v, spaces[kind], node.span_of(name), code="unknown-name"))
-            if get_origin(info.annotation) is not None or isinstance(value, (MisModel, list, tuple)):
-                _walk_refs(value, spaces, diags)
+            if isinstance(value, (MisModel, list, tuple)):
+                _walk_refs(value, spaces, diags, known)
     elif isinstance(node, (list, tuple)):
         for item in node:
-            _walk_refs(item, spaces, diags)
+            _walk_refs(item, spaces, diags, known)

@@ -319,15 +319,85 @@ def _is_altitude(args: Sequence[st.Arg]) -> bool:
 # ---- the lowering --------------------------------------------------------------------------------
 
 
-class Lowering:
-    """One pass over a Document; collects diagnostics instead of stopping at the first."""
+class ItemMemo:
+    """What the lowering and the validation made of each item of the last version of one file
+    (the language server keeps one per open file: lsp/incremental.py). An item that is the same
+    syntax-tree object as in the last version (an unchanged chunk, which the incremental parse
+    reuses as it was) is not expanded, lowered or validated again when what its result depends on
+    is the same: the `let` values (expansion), its path in the JSON form and, for an unnamed
+    event, how many of its kind come before it (lowering), the bodies' radii (validation). The
+    results are those a full check makes (tests/lsp/test_lsp_incremental.py)."""
 
     def __init__(self) -> None:
+        self.lets: dict | None = None
+        self.radii: dict | None = None
+        self.expanded, self.lowered, self.validated = _Table(), _Table(), _Table()
+        self.placed = _Table()  # model id -> the path its spans were attached at
+
+    def begin(self, lets: dict) -> None:
+        """A new version, whose `let` values are `lets`: what the last version made is looked up,
+        what this one makes is kept for the next."""
+        for table in (self.expanded, self.lowered, self.validated, self.placed):
+            table.turn(keep=lets == self.lets)
+        self.lets = lets
+
+    def same_place(self, model: Any, path: tuple) -> bool:
+        """Whether a model of an item was at `path` in the last version too (so its spans are)."""
+        before = self.placed.get((id(model),), model)
+        self.placed.put((id(model),), (model, path))
+        return before is not None and before[1] == path
+
+    def radii_are(self, radii: dict) -> None:
+        if radii != self.radii:
+            self.radii = radii
+            self.validated.old = {}
+
+
+class _Table:
+    """Results of the last version (`old`) and of this one (`new`), keyed by item and path; an
+    entry holds the object it was made from, so an `id` reused by another object never matches."""
+
+    def __init__(self) -> None:
+        self.old: dict[tuple, tuple] = {}
+        self.new: dict[tuple, tuple] = {}
+
+    def get(self, key: tuple, source: Any) -> tuple | None:
+        found = self.old.get(key)
+        if found is None or found[0] is not source:
+            return None
+        self.new[key] = found
+        return found
+
+    def put(self, key: tuple, found: tuple) -> tuple:
+        self.new[key] = found
+        return found
+
+    def turn(self, keep: bool) -> None:
+        self.old, self.new = (self.new if keep else {}), {}
+
+
+@dataclass
+class _Lowered:
+    """One item's lowering: its data and what it recorded (spans, refusals, units, diagnostics)."""
+
+    data: Any
+    spans: dict[tuple, Span]
+    failed: set[tuple]
+    units: dict[tuple, str]
+    diagnostics: list[Diagnostic]
+
+
+class Lowering:
+    """One pass over a Document; collects diagnostics instead of stopping at the first. With a
+    `memo` (ItemMemo), the items of the last version that did not change are taken from it."""
+
+    def __init__(self, memo: ItemMemo | None = None) -> None:
         self.diagnostics: list[Diagnostic] = []
         self.spans: dict[tuple, Span] = {}
         self.failed: set[tuple] = set()  # paths whose value was refused here (no second report)
         self.units: dict[tuple, str] = {}  # the unit written at a path, to phrase limits in it
         self._current: tuple = ()  # the path of the value being converted
+        self.memo = memo
 
     def error(self, bad: _Bad, path: tuple | None = None) -> None:
         self.diagnostics.append(Diagnostic(bad.message, bad.span, code="invalid", hints=bad.hints, fixes=bad.fixes))
@@ -350,19 +420,17 @@ class Lowering:
                 else:
                     seen_single[field] = item
                     path = (field,)
-                args = [st.Name(item.name, item.name_span)] if item.name is not None else []
-                data = self.model(cls, args, [], self._statements(item), path, item.span)
+                data = self._item(item, path, None, Lowering._declaration, cls)
                 if many:
                     out[field].append(data)
                 else:
                     out[field] = data
             elif item.category == "schedule":
                 path = ("schedules", len(out.setdefault("schedules", [])))
-                data = self.model(Schedule, [st.Name(item.name, item.name_span)], [], self._statements(item), path, item.span)
-                data["window"] = self.window(item.timing, path + ("window",))
-                out["schedules"].append(data)
+                out["schedules"].append(self._item(item, path, None, Lowering._schedule))
             else:
-                out.setdefault("events", []).append(self.event(item, len(out.get("events", [])), names))
+                index = len(out.get("events", []))
+                out.setdefault("events", []).append(self._item(item, ("events", index), names, Lowering._event_at, names))
         if "mission" not in out:
             first = doc.items[0].span if doc.items else Span(1, 1, 1, 1)
             self.diagnostics.append(Diagnostic(
@@ -371,12 +439,61 @@ class Lowering:
             self.failed.add(("mission",))
         return out
 
+    def _declaration(self, item: st.Item, path: tuple, cls: type[MisModel]) -> dict[str, Any]:
+        args = [st.Name(item.name, item.name_span)] if item.name is not None else []
+        return self.model(cls, args, [], self._statements(item), path, item.span)
+
+    def _schedule(self, item: st.Item, path: tuple) -> dict[str, Any]:
+        data = self.model(Schedule, [st.Name(item.name, item.name_span)], [], self._statements(item), path, item.span)
+        data["window"] = self.window(item.timing, path + ("window",))
+        return data
+
+    def _event_at(self, item: st.Item, path: tuple, names: dict[str, int]) -> dict[str, Any]:
+        return self.event(item, path[1], names)
+
+    def _item(self, item: st.Item, path: tuple, names: dict[str, int] | None, lower, *args) -> Any:
+        """`lower(lowering, item, path, *args)` in a lowering of its own, merged into this one, or
+        the memo's result for the same item at the same path (and, for an unnamed event, the same
+        count of its kind before it: `names`)."""
+        unnamed = names is not None and item.name is None
+        count = names.get(item.keyword, 0) if unnamed else None
+        key = (id(item), path, count)
+        found = self.memo.lowered.get(key, item) if self.memo is not None else None
+        if found is None:
+            sub = Lowering()
+            data = lower(sub, item, path, *args)
+            found = (item, _Lowered(data, sub.spans, sub.failed, sub.units, sub.diagnostics))
+            if self.memo is not None:
+                self.memo.lowered.put(key, found)
+        elif unnamed:
+            names[item.keyword] = count + 1
+        done = found[1]
+        self.spans.update(done.spans)
+        self.failed |= done.failed
+        self.units.update(done.units)
+        self.diagnostics.extend(done.diagnostics)
+        return done.data
+
     def _expanded(self, items: list[st.Item]) -> list[st.Item]:
         """The items other than `let`, with the lets and expressions in them evaluated
         (interpreter/frontend/expressions.py)."""
         errors: list[ExprError] = []
         lets = lets_of(items, errors)
-        out = [expand(item, lets, errors) for item in items if item.category != "let"]
+        memo = self.memo
+        if memo is not None:
+            memo.begin(lets)
+        out = []
+        for item in items:
+            if item.category == "let":
+                continue
+            found = memo.expanded.get((id(item),), item) if memo is not None else None
+            if found is None:
+                mine: list[ExprError] = []
+                found = (item, expand(item, lets, mine), mine)
+                if memo is not None:
+                    memo.expanded.put((id(item),), found)
+            out.append(found[1])
+            errors.extend(found[2])
         for e in errors:
             self.error(_Bad(e.message, e.span))
         return out

@@ -14,6 +14,7 @@ from mis.interpreter.frontend import guards, physical
 from mis.interpreter.frontend.files import FilePolicy, FileRefused, read_regular
 from mis.interpreter.frontend.graph import EventGraph, build
 from mis.interpreter.frontend.load import Loaded, load_json, load_text
+from mis.interpreter.frontend.lower import ItemMemo
 from mis.interpreter.frontend.opm_state import resolve
 
 if TYPE_CHECKING:
@@ -71,13 +72,15 @@ def read_source(path: Path) -> tuple[Source | None, list[Diagnostic]]:
 
 
 def check_text(text: str, path: str = "<input>", json_form: bool = False, allow: Sequence[str | Path] = (),
-               policy: FilePolicy | None = None, *, document: Document | None = None) -> Checked:
+               policy: FilePolicy | None = None, *, document: Document | None = None,
+               memo: ItemMemo | None = None) -> Checked:
     """The diagnostics of a scenario's text; `path` is its file, whose folder the files the
     scenario names (`state opm "x.opm"`) are relative to (for `<input>`: the current directory),
     and which, with the folders `allow`, are the folders they may be read from (or `policy`).
-    `document` is the .mis text already parsed, if it is (`load_text`)."""
+    `document` is the .mis text already parsed, if it is, and `memo` what the lowering made of
+    its last version (`load_text`: the language server's)."""
     source = Source(text, path)
-    return finish(source, load_json(text) if json_form else load_text(text, document),
+    return finish(source, load_json(text) if json_form else load_text(text, document, memo),
                   policy or FilePolicy.for_scenario(path, allow))
 
 

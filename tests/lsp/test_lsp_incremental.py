@@ -127,3 +127,125 @@ def test_incremental_parses_of_an_edited_file_are_the_cores(text, edits):
         i = int(where * len(text))
         text = text[:i] + piece + text[i + length :]
         same_as_the_core(parser, text)
+
+
+# ---- the check of the items an edit touched (interpreter/frontend/lower.py ItemMemo) ------------------
+# Validation: after every edit of a series, the language server's analysis (an incremental parse and
+# a check that takes the items that did not change from the last version's memo) has exactly the
+# diagnostics, the model, the spans on the model and the event graph of a full `mis check` of the text.
+
+MEANINGFUL = [
+    "let step = 3 km\n", "let step = 4 s\n", "let mask = 95 deg\n", "step", "mask", "let d = 2 km\n", "let v = 3 m/s\n", "let d = 5 km\n", "d", "v", "2 * d", "station s { lat 1 deg; lon 2 deg }\n",
+    "station s2 { lat 1 deg }\n", "terminate at T0 + 1 d\n", "predict at T0 + 1 h\n", "predict at T0 + 2 h\n",
+    "maneuver m at T0 { dv [1, 0, 0] m/s }\n", "maneuver m at T0 + 1 h { dv [v, 0, 0]; engine main }\n",
+    "body Moon { radius 1700 km }\n", "body Earth { radius 6000 km }\n", "spacecraft sat2 { mass 10 kg }\n",
+    "after m", "m", "s", "st1", "T0", "mass 5 s\n", "r_ca altitude 100 km\n", "1", "0", "-", "km", "m/s", "deg",
+    "\n", " ", "x", "{", "}", "#", "mission \"again\" { epoch 2026-01-01T00:00:00 UTC }\n",
+]
+
+
+def _model_spans(node, path=()):
+    """Every model's spans in a tree, by path: what hover, navigation and the diagnostics read."""
+    from mis.interpreter.frontend.model.base import MisModel
+
+    out = {}
+    if isinstance(node, MisModel):
+        out[path] = (node.span_of(), dict(node._spans))
+        for name in type(node).model_fields:
+            out.update(_model_spans(getattr(node, name), path + (name,)))
+    elif isinstance(node, (list, tuple)):
+        for i, x in enumerate(node):
+            out.update(_model_spans(x, path + (i,)))
+    return out
+
+
+def same_as_a_full_check(parser: IncrementalParser, text: str) -> None:
+    from mis.lsp.analysis import analyse
+
+    mine, full = analyse(text, "f.mis", parser), check_text(text, "f.mis")
+    assert mine.diagnostics == full.diagnostics
+    a, b = mine.scenario, full.loaded.scenario
+    assert (a is None) == (b is None)
+    if a is not None:
+        assert a.model_dump() == b.model_dump()
+        assert _model_spans(a) == _model_spans(b)
+    assert (mine.graph is None) == (full.graph is None)
+    if mine.graph is not None:
+        assert repr(mine.graph.nodes) == repr(full.graph.nodes) and mine.graph.diagnostics == full.graph.diagnostics
+
+
+def _edit(text: str, rng, pieces: list[str]) -> str:
+    piece = rng.choice(pieces)
+    i = rng.randrange(len(text) + 1)
+    if piece.endswith("\n") and rng.random() < 0.7:
+        i = text.rfind("\n", 0, i) + 1  # a new item at a line start
+    return text[:i] + piece + text[i + rng.choice([0, 0, 1, 2, 5]):]
+
+
+def _bench_scenario(lines: int = 150) -> str:
+    """bench/lsp.py's scenario, its stations' altitudes and elevation masks given by `let`s."""
+    import importlib.util
+    from pathlib import Path
+
+    spec = importlib.util.spec_from_file_location("bench_lsp", Path(__file__).parents[2] / "bench" / "lsp.py")
+    bench = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(bench)
+    text = bench.scenario(lines).replace("alt 1 km", "alt step").replace("min_elevation 10 deg", "min_elevation mask")
+    return "let step = 2 km\nlet mask = 10 deg\n" + text
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_the_check_of_the_edited_items_is_a_full_check(seed):
+    """Series of 30 random edits (new items, lets, renames, units, braces, deletions), each followed
+    by the comparison with a full check: the memo is used (most items are taken from it) and is
+    never seen."""
+    import random
+
+    rng = random.Random(seed)
+    text = _bench_scenario() if seed % 2 == 0 else TEXTS[seed % len(TEXTS)]
+    parser = IncrementalParser()
+    same_as_a_full_check(parser, text)
+    for _ in range(30):
+        text = _edit(text, rng, MEANINGFUL)
+        same_as_a_full_check(parser, text)
+    assert parser.memo.lowered.new  # the last version's items are there for the next
+
+
+def test_an_unchanged_item_is_not_lowered_again():
+    text = _bench_scenario()
+    parser = IncrementalParser()
+    same_as_a_full_check(parser, text)
+    i = text.index("dv [5, 0, 0]") + 4
+    edited = text[:i] + "7" + text[i + 1:]
+    same_as_a_full_check(parser, edited)
+    lowered = parser.memo.lowered
+    reused = sum(1 for key, found in lowered.new.items() if lowered.old.get(key) is found)
+    assert reused == len(lowered.new) - 1  # every item but the edited maneuver
+
+
+@pytest.mark.parametrize("old, new", [("let step = 2 km", "let step = 3 km"), ("let step = 2 km", "let step = 2 s"),
+                                      ("let mask = 10 deg\n", ""), ("station st2 {", "station st1 {"),
+                                      ("maneuver m3 at T0 + 3 min", "maneuver m3 at T0 + 3 min after m9"),
+                                      ("initial leo at T0 {", "body Earth { radius 9000 km }\ninitial leo at T0 {")])
+def test_an_edit_that_other_items_depend_on_rechecks_them(old, new):
+    """A new `let` value, a let removed, a duplicate name, a new ordering and a body's new radius
+    change what unchanged items mean: the check is still a full check's."""
+    text = _bench_scenario()
+    parser = IncrementalParser()
+    same_as_a_full_check(parser, text)
+    assert old in text
+    same_as_a_full_check(parser, text.replace(old, new, 1))
+    same_as_a_full_check(parser, text)
+
+
+@pytest.mark.slow
+@settings(max_examples=30, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(st.sampled_from([*TEXTS, _bench_scenario(40)]), st.lists(st.tuples(st.integers(0, 10**6), st.sampled_from(MEANINGFUL)),
+                                        min_size=1, max_size=8))
+def test_the_check_of_edited_items_is_a_full_check_for_any_edits(text, edits):
+    parser = IncrementalParser()
+    same_as_a_full_check(parser, text)
+    for where, piece in edits:
+        i = where % (len(text) + 1)
+        text = text[:i] + piece + text[i:]
+        same_as_a_full_check(parser, text)

@@ -16,6 +16,7 @@ The JSON form of a scenario is the model's dump: the same field names, values in
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import lru_cache
 from typing import Any, ClassVar, get_args
 
 from pydantic import BaseModel, ConfigDict, PrivateAttr, ValidationInfo, model_validator
@@ -119,17 +120,27 @@ class MisModel(BaseModel):
         return self._spans.get(field, self._span)
 
 
-def attach_spans(node: Any, path: tuple, table: dict[tuple, Span]) -> None:
-    """Give every model in a validated tree the spans recorded at its path during lowering."""
+@lru_cache(maxsize=None)
+def _field_names(cls: type[MisModel]) -> tuple[str, ...]:
+    return tuple(cls.model_fields)
+
+
+def attach_spans(node: Any, path: tuple, table: dict[tuple, Span], placed: frozenset[int] = frozenset()) -> None:
+    """Give every model in a validated tree the spans recorded at its path during lowering; the
+    models whose ids are in `placed` have theirs already (the language server's memo: the same
+    item at the same path as in the last version)."""
     if isinstance(node, MisModel):
+        if id(node) in placed:
+            return
         node._span = table.get(path)
-        for name in type(node).model_fields:
+        node._spans = {}
+        for name in _field_names(type(node)):
             if path + (name,) in table:
                 node._spans[name] = table[path + (name,)]
-            attach_spans(getattr(node, name), path + (name,), table)
+            attach_spans(getattr(node, name), path + (name,), table, placed)
     elif isinstance(node, (list, tuple)):
         for i, item in enumerate(node):
-            attach_spans(item, path + (i,), table)
+            attach_spans(item, path + (i,), table, placed)
     elif isinstance(node, dict):
         for key, item in node.items():
-            attach_spans(item, path + (key,), table)
+            attach_spans(item, path + (key,), table, placed)

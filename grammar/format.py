@@ -75,11 +75,12 @@ class Tok:
     line: int  # 1-based line of the token's first character
 
 
-def lex(text: str) -> list[Tok]:
-    """Every token of `text`, whitespace and comments included, in order."""
+def lex(text: str, start: int = 0, end: int | None = None) -> list[Tok]:
+    """Every token of `text` (of `text[start:end]`, offsets still in `text`, lines counted from 1
+    at `start`), whitespace and comments included, in order."""
     out: list[Tok] = []
     line = 1
-    for m in _TOKEN_RE.finditer(text):
+    for m in _TOKEN_RE.finditer(text, start, len(text) if end is None else end):
         kind = m.lastgroup or "error"
         out.append(Tok(kind, m.group(), m.start(), line))
         if kind in ("nl", "cont"):

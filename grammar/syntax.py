@@ -757,7 +757,22 @@ def parse_chunks(text: str, cache: ChunkCache | None = None) -> tuple[Document, 
     return Document(items, comments, diagnostics[:_Driver.MAX_ERRORS], given), new
 
 
-_FIELDS: dict[type, tuple[str, ...]] = {}
+# how `_shift` moves each field of a syntax-tree class: 0 kept as it is (text, numbers), 1 a Span,
+# 2 a Span or None, 3 anything else (moved node by node)
+_FIELDS: dict[type, tuple[tuple[str, int], ...]] = {}
+_KEPT = {"str", "float", "int", "bool", "str | None", "float | None", "int | None", "bool | None"}
+
+
+def _modes(cls: type) -> tuple[tuple[str, int], ...]:
+    def mode(annotation: Any) -> int:
+        text = annotation if isinstance(annotation, str) else getattr(annotation, "__name__", "")
+        return 0 if text in _KEPT else 1 if text == "Span" else 2 if text == "Span | None" else 3
+
+    return tuple((f.name, mode(f.type)) for f in fields(cls))
+
+
+def _shift_span(s: Span, lines: int, offset: int) -> Span:
+    return Span(s.line + lines, s.column, s.end_line + lines, s.end_column, s.start + offset, s.end + offset)
 
 
 def _shift(node: Any, lines: int, offset: int) -> Any:
@@ -766,14 +781,21 @@ def _shift(node: Any, lines: int, offset: int) -> Any:
     if not lines and not offset:
         return node
     if isinstance(node, Span):
-        return Span(node.line + lines, node.column, node.end_line + lines, node.end_column, node.start + offset,
-                    node.end + offset)
+        return _shift_span(node, lines, offset)
     if isinstance(node, (list, tuple)):
-        return type(node)(_shift(x, lines, offset) for x in node)
+        return type(node)([_shift(x, lines, offset) for x in node])
     cls = type(node)
-    names = _FIELDS.get(cls)
-    if names is None:
+    modes = _FIELDS.get(cls)
+    if modes is None:
         if not hasattr(cls, "__dataclass_fields__"):
             return node
-        names = _FIELDS[cls] = tuple(f.name for f in fields(cls))
-    return cls(*[_shift(getattr(node, n), lines, offset) for n in names])
+        modes = _FIELDS[cls] = _modes(cls)
+    values = []
+    for name, mode in modes:
+        v = getattr(node, name)
+        if mode == 1 or (mode == 2 and v is not None):
+            v = _shift_span(v, lines, offset)
+        elif mode == 3:
+            v = _shift(v, lines, offset)
+        values.append(v)
+    return cls(*values)

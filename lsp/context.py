@@ -10,12 +10,15 @@ keywords may come next is asked of the LALR parser itself (its interactive state
 from __future__ import annotations
 
 import re
+from bisect import bisect_right
 from dataclasses import dataclass, field
+from functools import lru_cache
 
 from lark.exceptions import LarkError
 
 from mis.grammar import syntax
 from mis.grammar.format import UNIT_RE, Tok, lex
+from mis.grammar.syntax import boundaries
 from mis.interpreter.frontend.model.base import MisModel
 from mis.lsp.model_info import Expected, KeyInfo, discriminator, item_class, key_info, member
 
@@ -70,12 +73,25 @@ def _ends_operand(t: Tok) -> bool:
 _PREFIX = re.compile(r"[A-Za-z_%][A-Za-z0-9_%]*(?:[*/^]-?[A-Za-z0-9_%]*)*$")
 
 
+@lru_cache(maxsize=4)
+def _chunk_starts(text: str) -> list[int]:
+    return [start for start, _ in boundaries(text)]
+
+
+def _item_start(text: str, offset: int) -> int:
+    """The start of the top-level chunk (syntax.boundaries: a line outside any brace or bracket
+    that begins with a word) the offset is in: the lexer's state there is the file start's, so
+    the context is read from there, not from the file start (completion on a long file)."""
+    starts = _chunk_starts(text)
+    return starts[bisect_right(starts, offset) - 1]
+
+
 def context(text: str, offset: int) -> Context:
     offset = min(max(offset, 0), len(text))
     m = _PREFIX.search(text, max(0, offset - 200), offset)
     prefix = m.group() if m is not None and m.end() == offset else ""
     head = offset - len(prefix)
-    toks = lex(text[:head])
+    toks = lex(text, _item_start(text, head), head)
     last = toks[-1] if toks else None
     # the cursor is in a comment, or in a string still open
     inert = last is not None and (

@@ -32,5 +32,21 @@ class IncrementalParser:
         self.memo = ItemMemo()  # what the check made of the last version's items
 
     def parse(self, text: str) -> Document:
-        doc, self._cache = parse_chunks(text, self._cache)
+        old = self._cache
+        doc, self._cache = parse_chunks(text, old)
+        self.memo.origins = _origins(old, self._cache)
         return doc
+
+
+def _origins(old: ChunkCache, new: ChunkCache) -> dict[int, tuple]:
+    """Each item of a chunk that only moved since the last version: id -> (the item, the item it
+    was, lines and code points it moved by), for the memo to move what it made of it."""
+    out = {}
+    for key, (line, start, doc) in new.items():
+        was = old.get(key)
+        if was is None or was[2] is doc:
+            continue
+        lines, offset = line - was[0], start - was[1]
+        for item, before in zip(doc.items, was[2].items, strict=True):
+            out[id(item)] = (item, before, lines, offset)
+    return out

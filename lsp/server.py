@@ -68,6 +68,7 @@ class _State:
     task: asyncio.Task | None = None  # the debounced diagnostics of the last change
     last_change: float = -1e9
     parser: IncrementalParser = field(default_factory=IncrementalParser)
+    lines: LineIndex | None = None  # of the last text positions were asked about
 
 
 class MisLanguageServer(LanguageServer):
@@ -81,9 +82,14 @@ class MisLanguageServer(LanguageServer):
         return self.states.setdefault(uri, _State())
 
     def lines(self, uri: str, text: str) -> LineIndex:
-        """Positions in the encoding negotiated with the client (UTF-16 unless it chose another)."""
+        """Positions in the encoding negotiated with the client (UTF-16 unless it chose another),
+        made once per version of the text (the requests about one version share them)."""
         encoding = self.workspace.position_encoding
-        return LineIndex(text, getattr(encoding, "value", encoding) or "utf-16")
+        encoding = getattr(encoding, "value", encoding) or "utf-16"
+        st = self.state(uri)
+        if st.lines is None or st.lines.encoding != encoding or st.lines.text != text:
+            st.lines = LineIndex(text, encoding)
+        return st.lines
 
     async def analysis(self, uri: str) -> tuple[Analysis, LineIndex]:
         """The analysis of the document's current version (made now if there is none)."""

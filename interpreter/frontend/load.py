@@ -122,6 +122,27 @@ def _path(loc: tuple, data: Any) -> tuple:
     return tuple(path)
 
 
+def _kept_spans(spans: dict[tuple, Span], data: dict, kept: dict, moved: dict[str, dict[int, int]],
+                ) -> dict[tuple, Span]:
+    """The spans at the paths of the scenario built from the items kept: an item's spans are
+    renumbered where items before it were left out, and go with it where it was left out; the
+    spans inside a list validated as a whole are not kept."""
+    whole = {k for k, v in data.items() if isinstance(v, list) and kept.get(k) is v}
+    if not moved and not whole:
+        return spans
+    out: dict[tuple, Span] = {}
+    for path, span in spans.items():
+        if not _is_item_path(path, data):
+            out[path] = span
+        elif path[0] in moved:
+            i = moved[path[0]].get(path[1])
+            if i is not None:
+                out[(path[0], i) + path[2:]] = span
+        elif path[0] not in whole:
+            out[path] = span
+    return out
+
+
 def _validate_item(name: str, i: int, item: Any, where: _Where, context: dict, memo: ItemMemo | None,
                    ) -> tuple[Any, list[Diagnostic]]:
     """The model of item `i` of the list `name` (None if invalid) and its diagnostics."""
@@ -155,35 +176,32 @@ def _validate(data: dict, where: _Where, diags: list[Diagnostic], memo: ItemMemo
     the last version (interpreter/frontend/lower.py)."""
     kept: dict[str, Any] = {}
     dropped: dict[str, set[str]] = {}  # names of the items left out, so references to them stay quiet
-    spans: dict[tuple, Span] = {}
-    by_item: dict[tuple, list[tuple[tuple, Span]]] = {}  # (collection, index) -> the item's spans
+    moved: dict[str, dict[int, int]] = {}  # list -> index of each item kept, where some were left out
     placed: set[int] = set()  # the models whose spans are those of the last version (memo)
     context = {"radii": body_radii(data.get("bodies"))}  # a radius given as an altitude (model/base.py)
     if memo is not None:
         memo.radii_are(context["radii"])
-    for path, span in where.spans.items():
-        if _is_item_path(path, data):
-            by_item.setdefault(path[:2], []).append((path, span))
-        else:
-            spans[path] = span
     for name, value in data.items():
         info = Scenario.model_fields.get(name)
         if info is None or not isinstance(value, list) or get_origin(info.annotation) is not list:
             kept[name] = value
             continue
         good: list[Any] = []
+        index: dict[int, int] = {}
         for i, item in enumerate(value):
             model, found = _validate_item(name, i, item, where, context, memo)
             diags.extend(found)
             if model is None:
                 _note_names(name, item, dropped)
                 continue
-            for path, span in by_item.get((name, i), ()):  # renumber the spans of the items kept
-                spans[(name, len(good)) + path[2:]] = span
+            index[i] = len(good)
             if memo is not None and memo.same_place(model, (name, len(good))):
                 placed.add(id(model))
             good.append(model)
         kept[name] = good
+        if len(good) < len(value):
+            moved[name] = index
+    spans = _kept_spans(where.spans, data, kept, moved)
     try:
         scenario = Scenario.model_validate(kept, context=context)
     except ValidationError as e:
@@ -196,7 +214,7 @@ def _validate(data: dict, where: _Where, diags: list[Diagnostic], memo: ItemMemo
             return None
         spans = {k: v for k, v in spans.items() if k[:1] != ("mission",)}
     attach_spans(scenario, (), spans, frozenset(placed))
-    diags.extend(check_names(scenario, dropped))
+    diags.extend(check_names(scenario, dropped, memo, frozenset(placed)))
     return scenario
 
 
@@ -297,14 +315,23 @@ def namespaces(s: Scenario) -> dict[str, list[str]]:
     }
 
 
-def check_names(s: Scenario, dropped: dict[str, set[str]] | None = None) -> list[Diagnostic]:
+def check_names(s: Scenario, dropped: dict[str, set[str]] | None = None, memo: ItemMemo | None = None,
+                placed: frozenset[int] = frozenset()) -> list[Diagnostic]:
     """Unknown references (with "did you mean") and duplicate names, anywhere in the model; the
-    names in `dropped` (of items reported invalid already) count as known."""
+    names in `dropped` (of items reported invalid already) count as known. With `memo`, an item
+    at the same place as in the last version (`placed`) has the last version's unknown names
+    when the names are the same."""
     spaces = namespaces(s)
     for kind, names in (dropped or {}).items():
         spaces[kind] = [*spaces.get(kind, []), *sorted(names)]
     diags: list[Diagnostic] = []
-    _walk_refs(s, spaces, diags)
+    reuse = None
+    if memo is not None:
+        items = {id(x) for name in type(s).model_fields if isinstance(v := getattr(s, name), list)
+                 for x in v if isinstance(x, MisModel)}
+        reuse = _Reuse(memo, items, placed, spaces == memo.names)
+        memo.names = spaces
+    _walk_refs(s, spaces, diags, reuse=reuse)
     for kind in ("station", "sensor", "star", "spacecraft", "event", "world"):
         items = {"station": s.stations, "sensor": s.sensors, "star": s.stars, "spacecraft": s.spacecraft,
                  "event": s.events, "world": s.worlds}[kind]
@@ -377,9 +404,29 @@ def _ref_fields(cls: type[MisModel]) -> tuple[tuple[str, str | None], ...]:
                  for name, info in cls.model_fields.items())
 
 
+@dataclass
+class _Reuse:
+    """For `_walk_refs`: the items' models (their diagnostics are kept in the memo) and those at
+    the same place as in the last version, whose diagnostics are the memo's when the names are."""
+
+    memo: ItemMemo
+    items: set[int]
+    placed: frozenset[int]
+    same_names: bool
+
+
 def _walk_refs(node: Any, spaces: dict[str, list[str]], diags: list[Diagnostic],
-               known: dict[str, set[str]] | None = None) -> None:
+               known: dict[str, set[str]] | None = None, reuse: _Reuse | None = None) -> None:
     known = known if known is not None else {k: set(v) for k, v in spaces.items()}
+    if reuse is not None and isinstance(node, MisModel) and id(node) in reuse.items:
+        key = (id(node),)
+        found = reuse.memo.refs.get(key, node) if reuse.same_names and id(node) in reuse.placed else None
+        if found is None:
+            mine: list[Diagnostic] = []
+            _walk_refs(node, spaces, mine, known)
+            found = reuse.memo.refs.put(key, (node, mine))
+        diags.extend(found[1])
+        return
     if isinstance(node, MisModel):
         for name, kind in _ref_fields(type(node)):
             value = getattr(node, name)
@@ -389,7 +436,7 @@ def _walk_refs(node: Any, spaces: dict[str, list[str]], diags: list[Diagnostic],
                     if isinstance(v, str) and v not in known[kind]:
                         diags.append(unknown_name(kind, v, spaces[kind], node.span_of(name), code="unknown-name"))
             if isinstance(value, (MisModel, list, tuple)):
-                _walk_refs(value, spaces, diags, known)
+                _walk_refs(value, spaces, diags, known, reuse)
     elif isinstance(node, (list, tuple)):
         for item in node:
-            _walk_refs(item, spaces, diags, known)
+            _walk_refs(item, spaces, diags, known, reuse)

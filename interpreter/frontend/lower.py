@@ -333,13 +333,44 @@ class ItemMemo:
         self.radii: dict | None = None
         self.expanded, self.lowered, self.validated = _Table(), _Table(), _Table()
         self.placed = _Table()  # model id -> the path its spans were attached at
+        self.refs = _Table()  # model id -> its unknown names (interpreter/frontend/load.py check_names)
+        self.names: dict | None = None  # the names references resolved to, in the last version
+        # id of an item of a chunk that moved -> (the item, the item it moved from, lines, offset)
+        self.origins: dict[int, tuple[st.Item, st.Item, int, int]] = {}
 
     def begin(self, lets: dict) -> None:
         """A new version, whose `let` values are `lets`: what the last version made is looked up,
         what this one makes is kept for the next."""
-        for table in (self.expanded, self.lowered, self.validated, self.placed):
+        for table in (self.expanded, self.lowered, self.validated, self.placed, self.refs):
             table.turn(keep=lets == self.lets)
         self.lets = lets
+
+    def moved_expansion(self, item: st.Item) -> tuple | None:
+        """For an item of a chunk that only moved (`origins`), its expansion is left to be made
+        if the item it moved from had no expression errors (which would have to move too)."""
+        origin = self.origins.get(id(item))
+        if origin is None or origin[0] is not item:
+            return None
+        before = self.expanded.old.get((id(origin[1]),))
+        if before is None or before[0] is not origin[1] or before[2]:
+            return None
+        return (item, None, [])
+
+    def moved_lowering(self, item: st.Item, path: tuple, count: int | None) -> tuple | None:
+        """The lowering of the item an unchanged item moved from, at the same path, with its spans
+        moved (only one without diagnostics: a hint may name a line). The data is a copy, so the
+        item is validated again and its model gets the new spans."""
+        origin = self.origins.get(id(item))
+        if origin is None or origin[0] is not item:
+            return None
+        _, was, lines, offset = origin
+        before = self.lowered.old.get((id(was), path, count))
+        if before is None or before[0] is not was or before[1].diagnostics:
+            return None
+        done = before[1]
+        spans = {p: st.Span(s.line + lines, s.column, s.end_line + lines, s.end_column, s.start + offset,
+                            s.end + offset) for p, s in done.spans.items()}
+        return (item, _Lowered(dict(done.data), spans, done.failed, done.units, []))
 
     def same_place(self, model: Any, path: tuple) -> bool:
         """Whether a model of an item was at `path` in the last version too (so its spans are)."""
@@ -398,6 +429,8 @@ class Lowering:
         self.units: dict[tuple, str] = {}  # the unit written at a path, to phrase limits in it
         self._current: tuple = ()  # the path of the value being converted
         self.memo = memo
+        self._lets: dict = {}
+        self._expansions: dict[int, tuple] = {}  # id of an item -> (item, its expansion or None, errors)
 
     def error(self, bad: _Bad, path: tuple | None = None) -> None:
         self.diagnostics.append(Diagnostic(bad.message, bad.span, code="invalid", hints=bad.hints, fixes=bad.fixes))
@@ -452,21 +485,24 @@ class Lowering:
         return self.event(item, path[1], names)
 
     def _item(self, item: st.Item, path: tuple, names: dict[str, int] | None, lower, *args) -> Any:
-        """`lower(lowering, item, path, *args)` in a lowering of its own, merged into this one, or
-        the memo's result for the same item at the same path (and, for an unnamed event, the same
-        count of its kind before it: `names`)."""
+        """`lower(lowering, expanded item, path, *args)` in a lowering of its own, merged into this
+        one, or the memo's result for the same item at the same path (and, for an unnamed event,
+        the same count of its kind before it: `names`), moved with the item if it moved."""
         unnamed = names is not None and item.name is None
         count = names.get(item.keyword, 0) if unnamed else None
         key = (id(item), path, count)
-        found = self.memo.lowered.get(key, item) if self.memo is not None else None
+        memo = self.memo
+        found = memo.lowered.get(key, item) if memo is not None else None
+        if found is None and memo is not None:
+            found = memo.moved_lowering(item, path, count)
         if found is None:
             sub = Lowering()
-            data = lower(sub, item, path, *args)
+            data = lower(sub, self._expansion(item), path, *args)
             found = (item, _Lowered(data, sub.spans, sub.failed, sub.units, sub.diagnostics))
-            if self.memo is not None:
-                self.memo.lowered.put(key, found)
         elif unnamed:
             names[item.keyword] = count + 1
+        if memo is not None:
+            memo.lowered.put(key, found)
         done = found[1]
         self.spans.update(done.spans)
         self.failed |= done.failed
@@ -474,25 +510,39 @@ class Lowering:
         self.diagnostics.extend(done.diagnostics)
         return done.data
 
+    def _expansion(self, item: st.Item) -> st.Item:
+        """The item with its lets and expressions evaluated (`_expanded` made it, or left it to be
+        made here for an item that moved, whose lowering may come from the memo)."""
+        found = self._expansions.get(id(item))
+        if found is None or found[1] is None:
+            found = (item, expand(item, self._lets, []), [])
+            self._expansions[id(item)] = found
+        return found[1]
+
     def _expanded(self, items: list[st.Item]) -> list[st.Item]:
-        """The items other than `let`, with the lets and expressions in them evaluated
+        """The items other than `let` (their expansions, `_expansion`, made as their lowering
+        needs them), reporting the errors of evaluating the lets and expressions in them
         (interpreter/frontend/expressions.py)."""
         errors: list[ExprError] = []
         lets = lets_of(items, errors)
         memo = self.memo
         if memo is not None:
             memo.begin(lets)
+        self._lets, self._expansions = lets, {}
         out = []
         for item in items:
             if item.category == "let":
                 continue
             found = memo.expanded.get((id(item),), item) if memo is not None else None
+            if found is None and memo is not None:
+                found = memo.moved_expansion(item)
             if found is None:
                 mine: list[ExprError] = []
                 found = (item, expand(item, lets, mine), mine)
-                if memo is not None:
-                    memo.expanded.put((id(item),), found)
-            out.append(found[1])
+            if memo is not None:
+                memo.expanded.put((id(item),), found)
+            self._expansions[id(item)] = found
+            out.append(item)
             errors.extend(found[2])
         for e in errors:
             self.error(_Bad(e.message, e.span))

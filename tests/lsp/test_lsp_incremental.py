@@ -225,11 +225,13 @@ def test_an_unchanged_item_is_not_lowered_again():
 
 @pytest.mark.parametrize("old, new", [("let step = 2 km", "let step = 3 km"), ("let step = 2 km", "let step = 2 s"),
                                       ("let mask = 10 deg\n", ""), ("station st2 {", "station st1 {"),
+                                      ("engine main {", "engine mair {"),
                                       ("maneuver m3 at T0 + 3 min", "maneuver m3 at T0 + 3 min after m9"),
                                       ("initial leo at T0 {", "body Earth { radius 9000 km }\ninitial leo at T0 {")])
 def test_an_edit_that_other_items_depend_on_rechecks_them(old, new):
-    """A new `let` value, a let removed, a duplicate name, a new ordering and a body's new radius
-    change what unchanged items mean: the check is still a full check's."""
+    """A new `let` value, a let removed, a duplicate name, a renamed engine (which every maneuver
+    names), a new ordering and a body's new radius change what unchanged items mean: the check
+    is still a full check's."""
     text = _bench_scenario()
     parser = IncrementalParser()
     same_as_a_full_check(parser, text)
@@ -249,3 +251,21 @@ def test_the_check_of_edited_items_is_a_full_check_for_any_edits(text, edits):
         i = where % (len(text) + 1)
         text = text[:i] + piece + text[i:]
         same_as_a_full_check(parser, text)
+
+
+def test_completion_reads_its_context_from_the_item_start_as_from_the_file_start(monkeypatch):
+    """The completion context is lexed from the start of the top-level chunk the cursor is in
+    (lsp/context.py), not from the file start: the same completions, at every 13th offset of every
+    shipped scenario and of a long file."""
+    from mis.lsp import context as ctx_module
+    from mis.lsp.complete import complete
+    from mis.lsp.index import build
+
+    for text in [*TEXTS, _bench_scenario(200)]:
+        index = build(parse(text))
+        offsets = range(0, len(text) + 1, 13)
+        chunked = [complete(text, i, index) for i in offsets]
+        with monkeypatch.context() as m:
+            m.setattr(ctx_module, "_item_start", lambda text, offset: 0)
+            whole = [complete(text, i, index) for i in offsets]
+        assert chunked == whole

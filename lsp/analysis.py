@@ -57,11 +57,14 @@ def analyse(text: str, path: str = "<input>", parser: IncrementalParser | None =
             policy: FilePolicy | None = None) -> Analysis:
     """The analysis of a text, through `mis check`'s pipeline (`session.check_text`); with
     `parser` (the file's incremental parser) the unchanged parts of the last version are not
-    parsed, lowered or validated again; the files it names are read under `policy` (default: the text's folder tree,
-    as `mis check`)."""
-    document = parser.parse(text) if parser is not None else None
-    checked = check_text(text, path, policy=policy, document=document,
-                         memo=parser.memo if parser is not None else None)
+    parsed, lowered or validated again; the files it names are read under `policy` (default:
+    the text's folder tree, as `mis check`)."""
+    if parser is None:
+        checked, document = check_text(text, path, policy=policy), None
+    else:
+        with parser.lock:  # one version at a time through the file's cache and memo
+            document = parser.parse(text)
+            checked = check_text(text, path, policy=policy, document=document, memo=parser.memo)
     if document is None:
         document = checked.loaded.document if checked.loaded.document is not None else parse(text)
     return Analysis(text, path, checked, document)

@@ -18,6 +18,8 @@ the diagnostics are always a full `mis check`'s.
 
 from __future__ import annotations
 
+import threading
+
 from mis.grammar.syntax import ChunkCache, Document, boundaries, parse_chunks
 from mis.interpreter.frontend.lower import ItemMemo
 
@@ -25,11 +27,14 @@ __all__ = ["IncrementalParser", "boundaries"]
 
 
 class IncrementalParser:
-    """Parses successive versions of one file; not shared between files."""
+    """Parses successive versions of one file; not shared between files. The server analyses in
+    worker threads: an analysis holds `lock` while it parses and checks (the cache and the memo
+    are of one version at a time)."""
 
     def __init__(self) -> None:
         self._cache: ChunkCache = {}
         self.memo = ItemMemo()  # what the check made of the last version's items
+        self.lock = threading.Lock()
 
     def parse(self, text: str) -> Document:
         old = self._cache

@@ -269,3 +269,27 @@ def test_completion_reads_its_context_from_the_item_start_as_from_the_file_start
             m.setattr(ctx_module, "_item_start", lambda text, offset: 0)
             whole = [complete(text, i, index) for i in offsets]
         assert chunked == whole
+
+
+def test_analyses_in_worker_threads_are_full_checks():
+    """The server analyses in worker threads, and a newer version may start before an older one
+    ends: each analysis of one file's parser is still a full check of its own text (a regression
+    test: analyses hold the parser's lock; it sees the interleavings the scheduler happens to make)."""
+    import sys
+    from concurrent.futures import ThreadPoolExecutor
+
+    from mis.lsp.analysis import analyse
+
+    base = _bench_scenario(60)
+    versions = [base.replace("let step = 2 km", f"let step = {k} km").replace("dv [2,", f"dv [{k},")
+                for k in range(1, 7)]
+    full = {v: check_text(v, "f.mis").diagnostics for v in versions}
+    parser = IncrementalParser()
+    interval = sys.getswitchinterval()
+    sys.setswitchinterval(1e-6)  # threads switch often, so that analyses interleave
+    try:
+        with ThreadPoolExecutor(4) as pool:
+            found = list(pool.map(lambda v: (v, analyse(v, "f.mis", parser).diagnostics), versions * 4))
+    finally:
+        sys.setswitchinterval(interval)
+    assert all(diags == full[v] for v, diags in found)

@@ -771,7 +771,8 @@ def _modes(cls: type) -> tuple[tuple[str, int], ...]:
     return tuple((f.name, mode(f.type)) for f in fields(cls))
 
 
-def _shift_span(s: Span, lines: int, offset: int) -> Span:
+def shifted_span(s: Span, lines: int, offset: int) -> Span:
+    """A span moved down `lines` lines and on `offset` code points (its columns kept)."""
     return Span(s.line + lines, s.column, s.end_line + lines, s.end_column, s.start + offset, s.end + offset)
 
 
@@ -781,7 +782,7 @@ def _shift(node: Any, lines: int, offset: int) -> Any:
     if not lines and not offset:
         return node
     if isinstance(node, Span):
-        return _shift_span(node, lines, offset)
+        return shifted_span(node, lines, offset)
     if isinstance(node, (list, tuple)):
         return type(node)([_shift(x, lines, offset) for x in node])
     cls = type(node)
@@ -794,7 +795,7 @@ def _shift(node: Any, lines: int, offset: int) -> Any:
     for name, mode in modes:
         v = getattr(node, name)
         if mode == 1 or (mode == 2 and v is not None):
-            v = _shift_span(v, lines, offset)
+            v = shifted_span(v, lines, offset)
         elif mode == 3:
             v = _shift(v, lines, offset)
         values.append(v)

@@ -368,8 +368,7 @@ class ItemMemo:
         if before is None or before[0] is not was or before[1].diagnostics:
             return None
         done = before[1]
-        spans = {p: st.Span(s.line + lines, s.column, s.end_line + lines, s.end_column, s.start + offset,
-                            s.end + offset) for p, s in done.spans.items()}
+        spans = {p: st.shifted_span(s, lines, offset) for p, s in done.spans.items()}
         return (item, _Lowered(dict(done.data), spans, done.failed, done.units, []))
 
     def same_place(self, model: Any, path: tuple) -> bool:

@@ -10,9 +10,11 @@ meaning is given by the scenario model (interpreter/frontend/model).
 
 from __future__ import annotations
 
+import os
 import re
 from dataclasses import dataclass, fields
 from functools import lru_cache
+from pathlib import Path
 from typing import Any, Union
 
 from lark import Lark, Token, Transformer, Tree, v_args
@@ -364,14 +366,44 @@ class _KeepNewlines(PostLex):
         return stream
 
 
+def cache_dir() -> Path:
+    """The user's cache folder of mis: $MIS_CACHE_DIR, else $XDG_CACHE_HOME/mis, else ~/.cache/mis.
+    Outside the installed package, so a cache made once survives a non-editable install."""
+    if os.environ.get("MIS_CACHE_DIR"):
+        return Path(os.environ["MIS_CACHE_DIR"])
+    return Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "mis"
+
+
+def _parser_cache(text: str) -> str | bool:
+    """Where lark keeps the analysed LALR tables of this grammar text, this lark and this Python
+    (lark's own cache: it checks the grammar's hash on load and rebuilds on a mismatch or a
+    damaged file), or False when the cache folder cannot be made (then the tables are built)."""
+    import hashlib
+    import sys
+
+    import lark
+
+    key = hashlib.sha256(f"{text}|{lark.__version__}|{sys.version_info[:2]}".encode()).hexdigest()[:20]
+    folder = cache_dir()
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+    except OSError:
+        return False
+    return str(folder / f"grammar-{key}.lark")
+
+
 @lru_cache(maxsize=1)
 def parser() -> Lark:
+    """The LALR parser of grammar/mis.lark; its tables are analysed once per grammar and cached
+    (`_parser_cache`): loading them takes a few ms where building them takes about 70."""
+    text = grammar_text()
     return Lark(
-        grammar_text(),
+        text,
         parser="lalr",
         propagate_positions=True,
         postlex=_KeepNewlines(),
         maybe_placeholders=False,
+        cache=_parser_cache(text),
     )
 
 
@@ -732,7 +764,23 @@ def parse_chunks(text: str, cache: ChunkCache | None = None) -> tuple[Document, 
     return Document(items, comments, diagnostics[:_Driver.MAX_ERRORS], given), new
 
 
-_FIELDS: dict[type, tuple[str, ...]] = {}
+# how `_shift` moves each field of a syntax-tree class: 0 kept as it is (text, numbers), 1 a Span,
+# 2 a Span or None, 3 anything else (moved node by node)
+_FIELDS: dict[type, tuple[tuple[str, int], ...]] = {}
+_KEPT = {"str", "float", "int", "bool", "str | None", "float | None", "int | None", "bool | None"}
+
+
+def _modes(cls: type) -> tuple[tuple[str, int], ...]:
+    def mode(annotation: Any) -> int:
+        text = annotation if isinstance(annotation, str) else getattr(annotation, "__name__", "")
+        return 0 if text in _KEPT else 1 if text == "Span" else 2 if text == "Span | None" else 3
+
+    return tuple((f.name, mode(f.type)) for f in fields(cls))
+
+
+def shifted_span(s: Span, lines: int, offset: int) -> Span:
+    """A span moved down `lines` lines and on `offset` code points (its columns kept)."""
+    return Span(s.line + lines, s.column, s.end_line + lines, s.end_column, s.start + offset, s.end + offset)
 
 
 def _shift(node: Any, lines: int, offset: int) -> Any:
@@ -741,14 +789,21 @@ def _shift(node: Any, lines: int, offset: int) -> Any:
     if not lines and not offset:
         return node
     if isinstance(node, Span):
-        return Span(node.line + lines, node.column, node.end_line + lines, node.end_column, node.start + offset,
-                    node.end + offset)
+        return shifted_span(node, lines, offset)
     if isinstance(node, (list, tuple)):
-        return type(node)(_shift(x, lines, offset) for x in node)
+        return type(node)([_shift(x, lines, offset) for x in node])
     cls = type(node)
-    names = _FIELDS.get(cls)
-    if names is None:
+    modes = _FIELDS.get(cls)
+    if modes is None:
         if not hasattr(cls, "__dataclass_fields__"):
             return node
-        names = _FIELDS[cls] = tuple(f.name for f in fields(cls))
-    return cls(*[_shift(getattr(node, n), lines, offset) for n in names])
+        modes = _FIELDS[cls] = _modes(cls)
+    values = []
+    for name, mode in modes:
+        v = getattr(node, name)
+        if mode == 1 or (mode == 2 and v is not None):
+            v = shifted_span(v, lines, offset)
+        elif mode == 3:
+            v = _shift(v, lines, offset)
+        values.append(v)
+    return cls(*values)

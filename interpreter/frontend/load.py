@@ -9,12 +9,13 @@ from __future__ import annotations
 import json
 import re
 from dataclasses import dataclass, field
+from functools import lru_cache
 from typing import Any, get_args, get_origin
 
 from pydantic import TypeAdapter, ValidationError
 
 from mis.grammar.diagnostics import Diagnostic, Span, has_errors, unknown_name
-from mis.interpreter.frontend.lower import Lowering
+from mis.interpreter.frontend.lower import ItemMemo, Lowering
 from mis.interpreter.frontend.model.base import MisModel, Ref, attach_spans, body_radii, ref_kind
 from mis.interpreter.frontend.model.scenario import Scenario
 from mis.grammar.syntax import MAX_NESTING, Document, parse
@@ -34,17 +35,18 @@ class Loaded:
         return self.scenario is not None and not has_errors(self.diagnostics)
 
 
-def load_text(text: str, document: Document | None = None) -> Loaded:
+def load_text(text: str, document: Document | None = None, memo: ItemMemo | None = None) -> Loaded:
     """`document`, when given, is `text` already parsed (the language server's incremental
-    parse, lsp/incremental.py), so that it is not parsed again."""
+    parse, lsp/incremental.py), so that it is not parsed again; `memo` (the language server's,
+    of the file's last version) spares lowering and validating the items that did not change."""
     if not text.strip():
         return Loaded(None, [Diagnostic("the file is empty; a scenario starts with mission \"TITLE\" { epoch ... }",
                                         Span(1, 1, 1, 1), code="empty")])
     doc = document if document is not None else parse(text)
-    lowering = Lowering()
+    lowering = Lowering(memo)
     data = lowering.document(doc)
     diags = doc.diagnostics + lowering.diagnostics
-    scenario = _validate(data, _Where(lowering.spans, lowering.failed, lowering.units), diags)
+    scenario = _validate(data, _Where(lowering.spans, lowering.failed, lowering.units), diags, memo)
     diags.sort(key=lambda d: (d.span.line, d.span.column) if d.span else (0, 0))
     return Loaded(scenario, _dedupe(diags), doc)
 
@@ -120,38 +122,86 @@ def _path(loc: tuple, data: Any) -> tuple:
     return tuple(path)
 
 
-def _validate(data: dict, where: _Where, diags: list[Diagnostic]) -> Scenario | None:
+def _kept_spans(spans: dict[tuple, Span], data: dict, kept: dict, moved: dict[str, dict[int, int]],
+                ) -> dict[tuple, Span]:
+    """The spans at the paths of the scenario built from the items kept: an item's spans are
+    renumbered where items before it were left out, and go with it where it was left out; the
+    spans inside a list validated as a whole are not kept."""
+    whole = {k for k, v in data.items() if isinstance(v, list) and kept.get(k) is v}
+    if not moved and not whole:
+        return spans
+    out: dict[tuple, Span] = {}
+    for path, span in spans.items():
+        if not _is_item_path(path, data):
+            out[path] = span
+        elif path[0] in moved:
+            i = moved[path[0]].get(path[1])
+            if i is not None:
+                out[(path[0], i) + path[2:]] = span
+        elif path[0] not in whole:
+            out[path] = span
+    return out
+
+
+def _validate_item(name: str, i: int, item: Any, where: _Where, context: dict, memo: ItemMemo | None,
+                   ) -> tuple[Any, list[Diagnostic]]:
+    """The model of item `i` of the list `name` (None if invalid) and its diagnostics."""
+    key = (name, i)
+    found = memo.validated.get(key, item) if memo is not None else None
+    if found is not None:
+        return found[1], found[2]
+    diags: list[Diagnostic] = []
+    try:
+        model = _item_adapter(name).validate_python(item, context=context)
+    except ValidationError as e:
+        _report(e, key, item, where, diags)
+        model = None
+    if memo is not None:
+        memo.validated.put(key, (item, model, diags))
+    return model, diags
+
+
+@lru_cache(maxsize=None)
+def _item_adapter(field: str) -> TypeAdapter:
+    """The validator of one item of a list field of the scenario (built once: building it is most
+    of the cost of a check)."""
+    return TypeAdapter(get_args(Scenario.model_fields[field].annotation)[0])
+
+
+def _validate(data: dict, where: _Where, diags: list[Diagnostic], memo: ItemMemo | None = None) -> Scenario | None:
     """Validate item by item (each event, station, ...), report every error, and build the
     scenario from the items that are valid, so that the rest of the file (names, times) is
-    still checked and the model is usable by the language server."""
+    still checked and the model is usable by the language server. An item is validated once:
+    the scenario is built from the items' models; `memo` has those of the items unchanged since
+    the last version (interpreter/frontend/lower.py)."""
     kept: dict[str, Any] = {}
     dropped: dict[str, set[str]] = {}  # names of the items left out, so references to them stay quiet
-    spans: dict[tuple, Span] = {}
-    by_item: dict[tuple, list[tuple[tuple, Span]]] = {}  # (collection, index) -> the item's spans
+    moved: dict[str, dict[int, int]] = {}  # list -> index of each item kept, where some were left out
+    placed: set[int] = set()  # the models whose spans are those of the last version (memo)
     context = {"radii": body_radii(data.get("bodies"))}  # a radius given as an altitude (model/base.py)
-    for path, span in where.spans.items():
-        if _is_item_path(path, data):
-            by_item.setdefault(path[:2], []).append((path, span))
-        else:
-            spans[path] = span
+    if memo is not None:
+        memo.radii_are(context["radii"])
     for name, value in data.items():
         info = Scenario.model_fields.get(name)
         if info is None or not isinstance(value, list) or get_origin(info.annotation) is not list:
             kept[name] = value
             continue
-        adapter = TypeAdapter(get_args(info.annotation)[0])
         good: list[Any] = []
+        index: dict[int, int] = {}
         for i, item in enumerate(value):
-            try:
-                adapter.validate_python(item, context=context)
-            except ValidationError as e:
-                _report(e, (name, i), item, where, diags)
+            model, found = _validate_item(name, i, item, where, context, memo)
+            diags.extend(found)
+            if model is None:
                 _note_names(name, item, dropped)
                 continue
-            for path, span in by_item.get((name, i), ()):  # renumber the spans of the items kept
-                spans[(name, len(good)) + path[2:]] = span
-            good.append(item)
+            index[i] = len(good)
+            if memo is not None and memo.same_place(model, (name, len(good))):
+                placed.add(id(model))
+            good.append(model)
         kept[name] = good
+        if len(good) < len(value):
+            moved[name] = index
+    spans = _kept_spans(where.spans, data, kept, moved)
     try:
         scenario = Scenario.model_validate(kept, context=context)
     except ValidationError as e:
@@ -163,8 +213,8 @@ def _validate(data: dict, where: _Where, diags: list[Diagnostic]) -> Scenario | 
         except ValidationError:
             return None
         spans = {k: v for k, v in spans.items() if k[:1] != ("mission",)}
-    attach_spans(scenario, (), spans)
-    diags.extend(check_names(scenario, dropped))
+    attach_spans(scenario, (), spans, frozenset(placed))
+    diags.extend(check_names(scenario, dropped, memo, frozenset(placed)))
     return scenario
 
 
@@ -265,14 +315,23 @@ def namespaces(s: Scenario) -> dict[str, list[str]]:
     }
 
 
-def check_names(s: Scenario, dropped: dict[str, set[str]] | None = None) -> list[Diagnostic]:
+def check_names(s: Scenario, dropped: dict[str, set[str]] | None = None, memo: ItemMemo | None = None,
+                placed: frozenset[int] = frozenset()) -> list[Diagnostic]:
     """Unknown references (with "did you mean") and duplicate names, anywhere in the model; the
-    names in `dropped` (of items reported invalid already) count as known."""
+    names in `dropped` (of items reported invalid already) count as known. With `memo`, an item
+    at the same place as in the last version (`placed`) has the last version's unknown names
+    when the names are the same."""
     spaces = namespaces(s)
     for kind, names in (dropped or {}).items():
         spaces[kind] = [*spaces.get(kind, []), *sorted(names)]
     diags: list[Diagnostic] = []
-    _walk_refs(s, spaces, diags)
+    reuse = None
+    if memo is not None:
+        items = {id(x) for name in type(s).model_fields if isinstance(v := getattr(s, name), list)
+                 for x in v if isinstance(x, MisModel)}
+        reuse = _Reuse(memo, items, placed, spaces == memo.names)
+        memo.names = spaces
+    _walk_refs(s, spaces, diags, reuse=reuse)
     for kind in ("station", "sensor", "star", "spacecraft", "event", "world"):
         items = {"station": s.stations, "sensor": s.sensors, "star": s.stars, "spacecraft": s.spacecraft,
                  "event": s.events, "world": s.worlds}[kind]
@@ -359,19 +418,46 @@ def _first_at(node: MisModel) -> str:
     return f"the first is on line {span.line}" if span else ""
 
 
-def _walk_refs(node: Any, spaces: dict[str, list[str]], diags: list[Diagnostic]) -> None:
+@lru_cache(maxsize=None)
+def _ref_fields(cls: type[MisModel]) -> tuple[tuple[str, str | None], ...]:
+    """Each field of a model class with the kind of name it refers to (None: not a reference)."""
+    return tuple((name, ref_kind(info.annotation) or next((m.kind for m in info.metadata if isinstance(m, Ref)), None))
+                 for name, info in cls.model_fields.items())
+
+
+@dataclass
+class _Reuse:
+    """For `_walk_refs`: the items' models (their diagnostics are kept in the memo) and those at
+    the same place as in the last version, whose diagnostics are the memo's when the names are."""
+
+    memo: ItemMemo
+    items: set[int]
+    placed: frozenset[int]
+    same_names: bool
+
+
+def _walk_refs(node: Any, spaces: dict[str, list[str]], diags: list[Diagnostic],
+               known: dict[str, set[str]] | None = None, reuse: _Reuse | None = None) -> None:
+    known = known if known is not None else {k: set(v) for k, v in spaces.items()}
+    if reuse is not None and isinstance(node, MisModel) and id(node) in reuse.items:
+        key = (id(node),)
+        found = reuse.memo.refs.get(key, node) if reuse.same_names and id(node) in reuse.placed else None
+        if found is None:
+            mine: list[Diagnostic] = []
+            _walk_refs(node, spaces, mine, known)
+            found = reuse.memo.refs.put(key, (node, mine))
+        diags.extend(found[1])
+        return
     if isinstance(node, MisModel):
-        for name, info in type(node).model_fields.items():
+        for name, kind in _ref_fields(type(node)):
             value = getattr(node, name)
-            kind = ref_kind(info.annotation) or next(
-                (m.kind for m in info.metadata if isinstance(m, Ref)), None)
             if kind is not None and value is not None:
                 values = value if isinstance(value, (list, tuple)) else [value]
                 for v in values:
-                    if isinstance(v, str) and v not in spaces[kind]:
+                    if isinstance(v, str) and v not in known[kind]:
                         diags.append(unknown_name(kind, v, spaces[kind], node.span_of(name), code="unknown-name"))
-            if get_origin(info.annotation) is not None or isinstance(value, (MisModel, list, tuple)):
-                _walk_refs(value, spaces, diags)
+            if isinstance(value, (MisModel, list, tuple)):
+                _walk_refs(value, spaces, diags, known, reuse)
     elif isinstance(node, (list, tuple)):
         for item in node:
-            _walk_refs(item, spaces, diags)
+            _walk_refs(item, spaces, diags, known, reuse)

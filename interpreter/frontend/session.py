@@ -6,6 +6,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from mis.grammar.diagnostics import Diagnostic, Source, has_errors
 from mis.grammar.syntax import Document
@@ -14,9 +15,12 @@ from mis.interpreter.frontend.files import FilePolicy, FileRefused, read_regular
 from mis.interpreter.frontend.graph import EventGraph, build
 from mis.interpreter.frontend.load import Loaded, load_json, load_text
 from mis.interpreter.frontend import tdm_data
+from mis.interpreter.frontend.lower import ItemMemo
 from mis.interpreter.frontend.opm_state import resolve
-from mis.interpreter.frontend.overrides import Applied, apply
 from mis.interpreter.frontend.scans import path_problems, scan_items, scans
+
+if TYPE_CHECKING:
+    from mis.interpreter.frontend.overrides import Applied
 
 
 @dataclass
@@ -70,13 +74,15 @@ def read_source(path: Path) -> tuple[Source | None, list[Diagnostic]]:
 
 
 def check_text(text: str, path: str = "<input>", json_form: bool = False, allow: Sequence[str | Path] = (),
-               policy: FilePolicy | None = None, *, document: Document | None = None) -> Checked:
+               policy: FilePolicy | None = None, *, document: Document | None = None,
+               memo: ItemMemo | None = None) -> Checked:
     """The diagnostics of a scenario's text; `path` is its file, whose folder the files the
     scenario names (`state opm "x.opm"`) are relative to (for `<input>`: the current directory),
     and which, with the folders `allow`, are the folders they may be read from (or `policy`).
-    `document` is the .mis text already parsed, if it is (`load_text`)."""
+    `document` is the .mis text already parsed, if it is, and `memo` what the lowering made of
+    its last version (`load_text`: the language server's)."""
     source = Source(text, path)
-    return finish(source, load_json(text) if json_form else load_text(text, document),
+    return finish(source, load_json(text) if json_form else load_text(text, document, memo),
                   policy or FilePolicy.for_scenario(path, allow))
 
 
@@ -124,6 +130,8 @@ def with_overrides(source: Source, specs: list[str], json_form: bool = False,
                    allow: Sequence[str | Path] = (), policy: FilePolicy | None = None) -> Checked:
     """The check of `source` with the overrides `specs` applied to its text (overrides.py): the
     diagnostics of the edited text, each positioned in the file or in the override it comes from."""
+    from mis.interpreter.frontend.overrides import apply  # only for `--set` (start-up)
+
     applied = apply(source, specs)
     if json_form:
         bad = Diagnostic("--set applies to .mis files; edit the JSON form, or run its .mis file",

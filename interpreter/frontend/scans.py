@@ -57,6 +57,10 @@ EVENT_QUANTITIES: dict[str, tuple[str, str]] = {
     "c3": ("km^2/s^2", "C3 of the event's B-plane"),
     "rca": ("km", "closest-approach radius of the event's B-plane"),
     "inc": ("deg", "approach inclination of the event's B-plane"),
+    "sun_angle": ("deg", "the spin-axis/Sun angle at its (first) burn's ignition (`constraints`)"),
+    "sun_margin": ("deg", "the least margin of the Sun-angle window over its burns (< 0: violated)"),
+    "visibility_margin": ("deg", "the least elevation margin of its required stations over its burns "
+                                 "(< 0: violated)"),
 }
 # GROUP.QTY: a quantity of the whole run
 RUN_QUANTITIES: dict[str, tuple[str, str]] = {

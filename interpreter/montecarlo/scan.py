@@ -115,7 +115,23 @@ def _quantity(name: str, events: list[dict[str, Any]], by_name: dict[str, dict[s
     if qty in ELEMENT_KEYS:
         source = mine[-1] if mine and mine[-1].get("elements") else e
         return (source.get("elements") or {}).get(ELEMENT_KEYS[qty])
+    if qty in CONSTRAINT_KEYS:
+        return _constraint(qty, [c for c in (b.get("constraints") for b in (e, *mine)) if c])
     return (e.get("bplane") or {}).get(BPLANE_KEYS.get(qty, ""))
+
+
+CONSTRAINT_KEYS = {"sun_angle": ("sun_angle", "value_deg"), "sun_margin": ("sun_angle", "margin_deg"),
+                   "visibility_margin": ("visibility", "margin_deg")}
+
+
+def _constraint(qty: str, checks: list[dict[str, Any]]) -> float | None:
+    """A constraint quantity over an event's checked burns: the first burn's Sun angle, or the
+    least margin (the burn nearest to, or furthest past, its limit)."""
+    group, key = CONSTRAINT_KEYS[qty]
+    values = [c[group][key] for c in checks if isinstance((c.get(group) or {}).get(key), int | float)]
+    if not values:
+        return None
+    return values[0] if qty == "sun_angle" else min(values)
 
 
 def _run_quantity(name: str, events: list[dict[str, Any]], burns: dict[str, list[dict[str, Any]]],

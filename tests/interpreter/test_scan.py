@@ -251,3 +251,26 @@ scan propagators {
     (tmp_path / "s.mis").write_text(text.replace("bodies [Earth, Moon]", "bodies [Earth, Mooon]"))
     r = mis("check", "s.mis", cwd=tmp_path)
     assert r.returncode == 1 and "mission.propagator=patched_conic" in r.stdout and "Mooon" in r.stdout
+
+
+def test_constraint_margins_are_scan_outputs():
+    """`EVENT.sun_angle`, `.sun_margin`, `.visibility_margin` (issue 15 item 4): the first burn's Sun
+    angle and the least margins over the event's checked burns (a trim's three), from the records as
+    summary.json has them; an event without constraints has none."""
+    from mis.interpreter.montecarlo.scan import quantities
+
+    def burn(name, parent, sun, margin, vis):
+        return {"name": name, "parent": parent, "kind": "burn", "et": 10.0,
+                "constraints": {"sun_angle": {"value_deg": sun, "margin_deg": margin},
+                                "visibility": {"margin_deg": vis}}}
+
+    events = [{"name": "i", "kind": "initial", "et": 0.0},
+              {"name": "mc1", "kind": "midcourse", "et": 5.0, **burn("x", None, 168.0, -18.0, 14.2)},
+              {"name": "trim", "kind": "trim", "et": 6.0},
+              burn("trim_apsis", "trim", 74.0, 44.0, 21.2), burn("trim_plane", "trim", 26.8, -3.2, 20.9),
+              burn("trim_circ", "trim", 106.0, 44.0, 14.9)]
+    events[1]["name"] = "mc1"
+    got = quantities(events, ["mc1.sun_angle", "mc1.sun_margin", "trim.sun_angle", "trim.sun_margin",
+                              "trim.visibility_margin", "i.sun_margin"])
+    assert got == {"mc1.sun_angle": 168.0, "mc1.sun_margin": -18.0, "trim.sun_angle": 74.0,
+                   "trim.sun_margin": -3.2, "trim.visibility_margin": 14.9, "i.sun_margin": None}

@@ -106,13 +106,22 @@ class Compare:
 
 
 @dataclass(frozen=True, slots=True)
+class When:
+    """A stopping condition as a time: `when altitude(Moon) < 120 km` (the condition's crossing)."""
+
+    condition: Compare
+    span: Span
+    keyword_span: Span
+
+
+@dataclass(frozen=True, slots=True)
 class Ramp:
     start: Value
     end: Value
     span: Span
 
 
-Value = Union[Number, Quantity, String, Name, Attr, Epoch, Call, ListValue, BinOp, Neg, Compare, Ramp]
+Value = Union[Number, Quantity, String, Name, Attr, Epoch, Call, ListValue, BinOp, Neg, Compare, When, Ramp]
 
 
 @dataclass(frozen=True, slots=True)
@@ -258,6 +267,12 @@ class _Build(Transformer):
     def compare(self, meta, ch):
         return Compare(str(ch[1]), ch[0], ch[2], _meta_span(meta))
 
+    def when(self, meta, ch):
+        kw, left, op, right = ch
+        span = _meta_span(meta)
+        start = Span(left.span.line, left.span.column, span.end_line, span.end_column, left.span.start, span.end)
+        return When(Compare(str(op), left, right, start), span, token_span(kw))
+
     def ramp(self, meta, ch):
         return Ramp(ch[0], ch[1], _meta_span(meta))
 
@@ -345,6 +360,7 @@ _TERMINAL_WORDS = {
     "EQUAL": "'='",
     "DOT": "'.'",
     "CMP": "a comparison",
+    "WHEN": "'when'",
 }
 
 
@@ -586,7 +602,7 @@ class _Driver:
 # lowering, the formatter, the language server) walks the tree recursively, so the parser refuses
 # deeper input rather than let it overflow the stack; real scenarios nest fewer than ten levels.
 MAX_NESTING = 64
-_NESTING_RULES = frozenset({"block", "list", "call", "add", "sub", "mul", "div", "neg", "compare", "ramp"})
+_NESTING_RULES = frozenset({"block", "list", "call", "add", "sub", "mul", "div", "neg", "compare", "when", "ramp"})
 
 
 def _too_deep(tree: Tree) -> Span | None:

@@ -33,7 +33,7 @@ class Node:
     event: EventBase
     order: int  # position in the file: ties at one epoch go in file order
     depends_on: str | None = None  # the event this one's time is counted from
-    root: tuple = T0_ROOT  # ('T0',) | ('epoch', et) | ('geometric', kind, body)
+    root: tuple = T0_ROOT  # ('T0',) | ('epoch', et) | ('geometric', kind, body, parameter, count): root_of
     offset: float = 0.0  # seconds from the root
     after: set[str] = field(default_factory=set)  # events that must precede at equal epochs
     et: float | None = None  # the resolved epoch (static nodes: before the run)
@@ -44,6 +44,26 @@ class Node:
     @property
     def dynamic(self) -> bool:
         return self.root[0] == "geometric"
+
+
+def root_of(t: TimeSpec) -> tuple:
+    """The root of a geometric time or a condition, as the runner locates it: ('geometric', kind, body,
+    parameter, count), the parameter being impact's altitude (km) or, for kind 'when', the
+    condition (quantity, op, value), count the occurrence counted from the initial state."""
+    if t.base == "condition" and t.condition is not None:
+        c = t.condition
+        return ("geometric", "when", c.body, (c.quantity, c.op, c.value), 1)
+    return ("geometric", t.geometric, t.body, t.altitude, t.count)
+
+
+def describe_root(root: tuple) -> str:
+    """A geometric root as it is written: `apoapsis(Earth, 3)`, `when altitude(Moon) < 120 km`."""
+    _, kind, body, parameter, count = root
+    if kind == "when":
+        quantity, op, value = parameter
+        return TimeSpec(base="condition", condition={"quantity": quantity, "body": body, "op": op,
+                                                     "value": value}).describe()
+    return TimeSpec(base="geometric", geometric=kind, body=body, altitude=parameter, count=count).describe()
 
 
 @dataclass
@@ -128,8 +148,8 @@ def build(s: Scenario, t0: float, initial_epochs: dict[str, float] | None = None
             node.depends_on = time.event
         elif time.base == "epoch" and time.epoch is not None:
             node.root = ("epoch", time.epoch.et)
-        elif time.base == "geometric":
-            node.root = ("geometric", time.geometric, time.body, time.altitude)
+        elif time.base in ("geometric", "condition"):
+            node.root = root_of(time)
         if time.relation == "after" and time.base == "event":
             node.after.add(time.event)
         node.offset = time.offset

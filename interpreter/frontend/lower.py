@@ -31,8 +31,9 @@ from mis.interpreter.frontend.model.scenario import (
     Schedule,
     Window,
 )
-from mis.interpreter.frontend.model.types import GEOMETRIC_EVENTS, Covariance, Epoch, Profile, TimeSpec
+from mis.interpreter.frontend.model.types import CROSSING_OPS, GEOMETRIC_EVENTS, Covariance, Epoch, Profile, TimeSpec
 from mis.interpreter.frontend.units import DIMENSIONS, UnitError, convert
+from mis.stdlib import quantities
 
 
 class _Bad(Exception):
@@ -175,6 +176,7 @@ def _describe(v: Any) -> str:
         st.Number: "a number", st.Quantity: "a quantity", st.String: "a string", st.Name: "a name",
         st.Epoch: "an epoch", st.Call: "a call", st.ListValue: "a list", st.BinOp: "an expression",
         st.Neg: "a negative value", st.Compare: "a comparison", st.Ramp: "a ramp", st.Attr: "a body constant",
+        st.When: "a condition",
     }.get(type(v), "a value")
 
 
@@ -223,9 +225,11 @@ def _a(word: str) -> str:
 
 
 def time_spec(v: st.Value, relation: str = "at", spans: dict[tuple, Span] | None = None,
-              path: tuple = ()) -> dict[str, Any]:
-    """`T0 + 14 h`, an epoch, `mc1 + 2 h`, `periapsis(Moon) - 1 h` -> a TimeSpec dict
-    (recording the spans of the event and body names in `spans` under `path`)."""
+              path: tuple = (), dynamic: bool = True) -> dict[str, Any]:
+    """`T0 + 14 h`, an epoch, `mc1 + 2 h`, `periapsis(Moon) - 1 h`, `apoapsis(Earth, 3)`,
+    `when altitude(Moon) < 120 km` -> a TimeSpec dict (recording the spans of the event and body
+    names in `spans` under `path`). `dynamic`: the time may be an n-th occurrence or a condition
+    (an event's own time, a midcourse's `execute`), which the runner locates."""
     spans = {} if spans is None else spans
     offset = 0.0
     while isinstance(v, st.BinOp):
@@ -242,22 +246,63 @@ def time_spec(v: st.Value, relation: str = "at", spans: dict[tuple, Span] | None
     elif isinstance(v, st.Epoch):
         out.update(base="epoch", epoch={"iso": v.text, "scale": v.scale or "UTC"})
     elif isinstance(v, st.Call):
-        if v.name not in GEOMETRIC_EVENTS:
-            raise unknown_as_bad("geometric event", v.name, GEOMETRIC_EVENTS, v.name_span)
-        alt_ok = v.name == "impact" and len(v.args) == 2
-        if not (len(v.args) == 1 or alt_ok) or not isinstance(v.args[0], st.Name):
-            raise _Bad(f"{v.name}(...) takes one body name, e.g. {v.name}(Moon)"
-                       + (", and optionally an altitude: impact(Mars, 125 km)" if v.name == "impact" else ""), v.span)
-        out.update(base="geometric", geometric=v.name, body=v.args[0].name)
-        if alt_ok:
-            out["altitude"] = _quantity(v.args[1], "length")
-        spans[path + ("body",)] = v.args[0].span
-        spans[path + ("geometric",)] = v.name_span
+        out.update(_geometric(v, spans, path))
+    elif isinstance(v, st.When):
+        if offset:
+            raise _Bad("a condition takes no offset: time another event from it (`after low + 1 h`)", v.span)
+        out.update(base="condition", condition=_crossing(v.condition, spans, path + ("condition",)))
     else:
+        hint = (("a stopping condition is written `when altitude(Moon) < 120 km`",)
+                if isinstance(v, st.Compare) else ())
         raise _Bad(
-            "expected a time: T0, an epoch, an event name or a geometric event such as "
-            "periapsis(Moon), plus or minus durations", _span(v))
+            "expected a time: T0, an epoch, an event name, a geometric event such as "
+            "periapsis(Moon), plus or minus durations, or a condition `when ...`", _span(v), hint)
+    if not dynamic and (out.get("count", 1) != 1 or out["base"] == "condition"):
+        raise _Bad("an n-th occurrence or a `when` condition is taken as an event's time (at or after) "
+                   "and as a midcourse's `execute`, not here", _span(v))
     return out
+
+
+def _geometric(v: st.Call, spans: dict[tuple, Span], path: tuple) -> dict[str, Any]:
+    """`periapsis(Moon)`, `apoapsis(Earth, 3)` (the third), `impact(Mars, 125 km)` (an altitude)."""
+    if v.name not in GEOMETRIC_EVENTS:
+        raise unknown_as_bad("geometric event", v.name, GEOMETRIC_EVENTS, v.name_span)
+    impact = v.name == "impact"
+    if not 1 <= len(v.args) <= 2 or not isinstance(v.args[0], st.Name):
+        raise _Bad(f"{v.name}(...) takes one body name, e.g. {v.name}(Moon)"
+                   + (", and optionally an altitude: impact(Mars, 125 km)" if impact
+                      else f", and optionally which occurrence: {v.name}(Moon, 2)"), v.span)
+    out: dict[str, Any] = {"base": "geometric", "geometric": v.name, "body": v.args[0].name}
+    spans[path + ("body",)] = v.args[0].span
+    spans[path + ("geometric",)] = v.name_span
+    if len(v.args) == 2 and impact:
+        out["altitude"] = _quantity(v.args[1], "length")
+    elif len(v.args) == 2:
+        n = v.args[1]
+        if not (isinstance(n, st.Number) and n.value.is_integer() and n.value >= 1):
+            raise _Bad(f"the occurrence of {v.name}({v.args[0].name}, N) is a whole number from 1, e.g. "
+                       f"{v.name}({v.args[0].name}, 2) for the second", _span(n))
+        out["count"] = int(n.value)
+        spans[path + ("count",)] = n.span
+    return out
+
+
+def _crossing(c: st.Compare, spans: dict[tuple, Span], path: tuple) -> dict[str, Any]:
+    """`altitude(Moon) < 120 km` -> a Crossing dict, its value checked against the quantity's dimension."""
+    q = c.left
+    if not (isinstance(q, st.Call) and len(q.args) == 1 and isinstance(q.args[0], st.Name)):
+        raise _Bad("a condition compares a quantity of a body with a value, e.g. `when altitude(Moon) < 120 km`"
+                   f" (quantities: {', '.join(quantities.names())})", _span(q))
+    if q.name not in quantities.QUANTITIES:
+        raise unknown_as_bad("quantity", q.name, quantities.names(), q.name_span)
+    if c.op not in CROSSING_OPS:
+        raise _Bad(f"a condition is crossed with {', '.join(CROSSING_OPS)}, not {c.op}", c.span)
+    spans[path + ("quantity",)] = q.name_span
+    spans[path + ("body",)] = q.args[0].span
+    spans[path + ("value",)] = _span(c.right)
+    dim = quantities.QUANTITIES[q.name].dimension
+    value = _number(c.right) if dim == "ratio" and isinstance(c.right, (st.Number, st.Neg)) else _quantity(c.right, dim)
+    return {"quantity": q.name, "body": q.args[0].name, "op": c.op, "value": value}
 
 
 def unknown_as_bad(kind: str, word: str, choices: Sequence[str], span: Span | None) -> _Bad:
@@ -424,7 +469,7 @@ class Lowering:
         """One time of a schedule's window, with the spans of the names it refers to."""
         if v is not None:
             self.spans[path] = v.span
-        return time_spec(v, spans=self.spans, path=path)
+        return time_spec(v, spans=self.spans, path=path, dynamic=False)
 
     # -- models
     def model(self, cls: type[MisModel], args: Sequence[st.Arg], kwargs: Sequence[st.KeywordArg],
@@ -612,7 +657,7 @@ class Lowering:
         if issubclass(base, TimeSpec):
             if first is None:
                 raise _Bad("expected a time", None)
-            return time_spec(first, spans=self.spans, path=self._current)
+            return time_spec(first, spans=self.spans, path=self._current, dynamic=self._current[-1:] == ("execute",))
         if issubclass(base, Epoch):
             if not isinstance(first, st.Epoch):
                 raise _Bad("expected an epoch such as 1973-06-10T12:15:00 UTC", _span(first))

@@ -53,6 +53,8 @@ class RunContext:
     sample_index: int = 0
     graph: EventGraph | None = None  # handlers that create events add nodes to it
     done: set[str] = field(default_factory=set)  # the events executed so far
+    # the geometric events the vehicle has passed, by (kind, body, parameter): their epochs (the runner)
+    occurrences: dict[tuple, list[float]] = field(default_factory=dict)
     make_propagator: Callable[[Environment, str], Propagator] | None = None  # a propagator of the mission's plugin
     solved: dict[str, Any] = field(default_factory=dict)  # initial states solved before the run
     emit: Callable[[str, float, np.ndarray], None] | None = None  # (vehicle, et, x): set by the runner

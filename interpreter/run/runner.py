@@ -12,6 +12,7 @@ happened; it is a result, not a crash.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any, Protocol
@@ -21,16 +22,18 @@ import numpy as np
 from mis.interpreter.run.context import Failure, RunContext, Vehicle, vehicle_elements
 from mis.grammar.diagnostics import Diagnostic
 from mis.interpreter.navigation.generalized import refusals
-from mis.interpreter.frontend.graph import EventGraph, Node
+from mis.interpreter.frontend.graph import EventGraph, Node, describe_root
 from mis.interpreter.frontend.model.kinds import EVENT_KINDS, MODES, STATISTICAL
 from mis.interpreter.run.handlers import HANDLERS
 from mis.interpreter.frontend.model.scenario import Scenario
 from mis.interpreter.navigation.covariance import NavigationError
 from mis.stdlib.ephemeris import EphemerisRangeError
-from mis.stdlib.propagators.base import Arc, EventSpec, PropagationError
+from mis.stdlib.propagators.base import Arc, EventHit, EventSpec, PropagationError
 from mis.stdlib.timescales import et_to_iso
 
 EPOCH_TOL = 1e-6  # s: events closer than this are at one epoch
+DEDUPE = 1e-3  # s: occurrences of one geometric event closer than this are one (a re-located one)
+CROSSING_DIRECTION = {"<": -1, "<=": -1, ">": +1, ">=": +1, "==": 0}  # of a condition's quantity
 CHUNK = 5 * 86400.0  # s: propagation toward an unresolved geometric event goes in chunks
 
 
@@ -134,6 +137,7 @@ class Runner:
     def run(self) -> RunResult:
         try:
             self._walk()
+            self._unmet()
         except (PropagationError, EphemerisRangeError, Failure) as e:
             et = getattr(e, "et", None)
             event = getattr(e, "event", None) or "propagation"
@@ -175,13 +179,14 @@ class Runner:
         stop = measurement if measurement is not None else target
         lookback = any(n.dynamic and n.et is None and n.offset < 0 and n.name not in self.done
                        for n in self.graph.nodes.values())
-        specs = [self._spec(root) for root in sorted(roots, key=str)]
+        tracked = self._tracked()
+        specs = list(dict.fromkeys(self._spec(root) for root in tracked))
         arcs: list[Arc] = []
         t, x = v.et, v.x
         while True:
             arc = self.ctx.propagator.propagate(t, x, stop, stm=self.ctx.strategy.linearized, events=specs)
             arcs.append(arc)
-            t_next = self._resolved(arc, v.et)
+            t_next = self._resolved(arcs, v.et)
             if next_static is not None or measurement is not None:
                 t_next = arc.t1 if t_next is None else min(t_next, arc.t1)
             stuck = arc.stopped_by is not None and arc.t1 < stop - EPOCH_TOL
@@ -189,23 +194,26 @@ class Runner:
                 break
             t, x, stop = arc.t1, arc.x1, min(arc.t1 + CHUNK, limit)
         hit = arcs[-1].stopped_by
-        impact = hit is not None and hit.spec.kind == "impact" and self._match(self._root(hit)) not in roots
+        impact = hit is not None and hit.spec.kind == "impact" and not any(self._matches(r, hit) for r in roots)
         if impact and (t_next is None or t_next >= arcs[-1].t1 - EPOCH_TOL):  # nothing to do before the impact
             for a in arcs:
                 self._emit_states(v, a, a.t1)
+            self._count(tracked, arcs, v.et, arcs[-1].t1)
             v.et, v.x = arcs[-1].t1, arcs[-1].x1
             raise Failure(f"impact on {hit.spec.body} at {et_to_iso(hit.et)}", hit.et, "propagation")
         if t_next is None:  # nothing due in this chunk
             if arcs[-1].t1 >= limit - EPOCH_TOL and next_static is None:
-                missing = ", ".join(f"{k}({b})" for (_, k, b, _) in sorted(roots, key=str))
-                raise Failure(f"{missing} not reached within the mission's max_duration "
-                              f"({self.ctx.scenario.mission.max_duration / 86400:g} d)", arcs[-1].t1, "propagation")
+                missing = ", ".join(describe_root(r) for r in sorted(roots, key=str))
+                raise Failure(f"{missing} not met by {et_to_iso(arcs[-1].t1)}, the end of the mission's "
+                              f"max_duration ({self.ctx.scenario.mission.max_duration / 86400:g} d)", arcs[-1].t1,
+                              "propagation")
             t_next = arcs[-1].t1
         t_next = max(t_next, v.et)
         if nav is not None and len(arcs) > 1:  # a look-ahead crossed planned measurements: stop at the first
             first = nav.due(t_next)
             if first is not None and first < t_next - EPOCH_TOL:
                 t_next = measurement = max(first, v.et)
+        self._count(tracked, arcs, v.et, t_next)
         for a in arcs:  # move along the arcs up to t_next
             if a.t0 >= t_next - EPOCH_TOL and a is not arcs[0]:
                 break
@@ -222,36 +230,82 @@ class Runner:
             self._execute(sorted(due, key=self.graph._key))
 
     def _spec(self, root: tuple) -> EventSpec:
-        _, kind, body, altitude = root
-        value = self.ctx.env.radius(body) + altitude if altitude is not None else None
+        """The propagator's event for a geometric root (graph.root_of): a node crossing either way for
+        ascending_node/descending_node (filtered in `_matches`), a crossing of a quantity for 'when'."""
+        _, kind, body, parameter, _ = root
+        if kind == "when":
+            quantity, op, value = parameter
+            return EventSpec("when", body, value=value, quantity=quantity, direction=CROSSING_DIRECTION[op])
+        if kind in ("ascending_node", "descending_node"):
+            return EventSpec("node", body)
+        value = self.ctx.env.radius(body) + parameter if parameter is not None else None
         return EventSpec(kind, body, terminal=kind == "impact", value=value)
 
-    def _root(self, hit) -> tuple:
-        s = hit.spec
-        altitude = s.value - self.ctx.env.radius(s.body) if s.kind == "impact" and s.value is not None else None
-        return ("geometric", s.kind, s.body, altitude)
+    def _matches(self, root: tuple, hit: EventHit) -> bool:
+        if hit.spec != self._spec(root):
+            return False
+        if root[1] in ("ascending_node", "descending_node"):  # the body-relative z velocity's sign
+            vz = hit.state[5] - self.ctx.env.state(root[2], self.ctx.propagator.center, hit.et)[5] \
+                if root[2] != self.ctx.propagator.center else hit.state[5]
+            return (vz > 0.0) == (root[1] == "ascending_node")
+        return True
 
-    def _match(self, root: tuple) -> tuple:
-        """The pending root a located event stands for (altitudes compared to 1 mm)."""
-        for r in self.graph.geometric_roots():
-            if r[:3] == root[:3] and (r[3] is None) == (root[3] is None) and (
-                    r[3] is None or abs(r[3] - root[3]) < 1e-6):
-                return r
-        return root
+    def _passed(self, root: tuple) -> float | None:
+        """The epoch of the root's occurrence if the vehicle has passed it, else None."""
+        seen = self.ctx.occurrences.get(root[1:4], [])
+        return seen[root[4] - 1] if len(seen) >= root[4] else None
 
-    def _resolved(self, arc: Arc, now: float) -> float | None:
-        """Resolve the geometric events the arc located; the earliest epoch now due on it."""
+    def _tracked(self) -> list[tuple]:
+        """The roots whose occurrences the propagation looks for: those of events not yet run whose
+        occurrence the vehicle has not passed (each occurrence on the way is counted)."""
+        return sorted({n.root for n in self.graph.nodes.values()
+                       if n.dynamic and not n.executed and self._passed(n.root) is None}, key=str)
+
+    def _hits(self, root: tuple, arcs: Sequence[Arc], after: float, until: float = math.inf) -> list[float]:
+        """The epochs of the root's occurrences on the arcs in (after, until], one per DEDUPE."""
+        seen = self.ctx.occurrences.get(root[1:4], [])
+        last = max(after, seen[-1] + DEDUPE if seen else -math.inf)
+        out: list[float] = []
+        for a in arcs:
+            for h in a.events:
+                if last < h.et <= until + EPOCH_TOL and (not out or h.et - out[-1] > DEDUPE) \
+                        and self._matches(root, h):
+                    out.append(h.et)
+        return out
+
+    def _count(self, roots: Sequence[tuple], arcs: Sequence[Arc], start: float, end: float) -> None:
+        """Record the occurrences the vehicle passed moving from `start` to `end` along the arcs."""
+        for key, root in {r[1:4]: r for r in roots}.items():
+            self.ctx.occurrences.setdefault(key, []).extend(self._hits(root, arcs, start, end))
+
+    def _resolved(self, arcs: Sequence[Arc], now: float) -> float | None:
+        """Resolve the geometric roots whose occurrence the arcs reach (the n-th counted along the
+        trajectory as flown); the earliest epoch now due on them."""
         t_next = None
-        for hit in arc.events:
-            root = self._match(self._root(hit))
-            if root in self.graph.geometric_roots():
-                for n in self.graph.resolve(root, hit.et):
-                    if n.et < now - EPOCH_TOL:
-                        raise Failure(f"{n.kind} '{n.name}' resolves to {et_to_iso(n.et)}, before the "
-                                      f"vehicle's epoch {et_to_iso(now)}", n.et, n.name)
-                    if n.et <= arc.t1 + EPOCH_TOL and (t_next is None or n.et < t_next):
-                        t_next = n.et
+        for root in sorted(self.graph.geometric_roots(), key=str):
+            seen = len(self.ctx.occurrences.get(root[1:4], []))
+            ahead = self._hits(root, arcs, now - EPOCH_TOL)
+            if seen + len(ahead) < root[4]:
+                continue
+            et = self._passed(root) if seen >= root[4] else ahead[root[4] - seen - 1]
+            for n in self.graph.resolve(root, et):
+                if n.et < now - EPOCH_TOL:
+                    raise Failure(f"{n.kind} '{n.name}' resolves to {et_to_iso(n.et)}, before the "
+                                  f"vehicle's epoch {et_to_iso(now)}", n.et, n.name)
+                if n.et <= arcs[-1].t1 + EPOCH_TOL and (t_next is None or n.et < t_next):
+                    t_next = n.et
         return t_next
+
+    def _unmet(self) -> None:
+        """Events at a geometric time or a condition that the run ended before: warnings saying which
+        condition was not met by when."""
+        v = self.ctx.vehicle
+        for n in self.graph.nodes.values():
+            if n.dynamic and n.name not in self.done:
+                self.result.warnings.append({
+                    "message": f"{n.kind} '{n.name}' did not happen: {describe_root(n.root)} was not met by "
+                               f"{et_to_iso(v.et)}, the end of the run", "et": v.et, "utc": et_to_iso(v.et),
+                    "code": "not-met"})
 
     def _terminated(self) -> bool:
         return any(self.graph.nodes[n].kind == "terminate" for n in self.done if n in self.graph.nodes)
@@ -327,7 +381,8 @@ class Runner:
             changed = before is None or not np.array_equal(before, v.x)
             if changed and before is not None:
                 for root in {n.root for n in self.graph.nodes.values() if n.dynamic and n.name not in self.done}:
-                    self.graph.unresolve(root)  # the trajectory changed: locate them again
+                    if self._passed(root) is None:  # the trajectory changed: locate them again
+                        self.graph.unresolve(root)
             if changed:  # the state after the event (the state before it is already recorded)
                 for r in self.recorders:
                     r.state(v.name, v.et, self.ctx.to_output(v.x, v.et))

@@ -128,7 +128,8 @@ class ConicPropagator:
         if t1 != t0:
             ts = self._event_samples(t0, x0, t1, dense, events)
             radii = [event_radius(s, self.env) for s in events]
-            hits = locate_events(dense, ts, events, self.body_state, radii)
+            hits = locate_events(dense, ts, events, self.body_state, radii,
+                                 BODIES.__getitem__ if self.env is None else self.env.body)
             steps = len(ts) - 1
         stopped = next((hit for hit in hits if hit.spec.terminal), None)
         if stopped is not None:  # a terminal event ends the arc there

@@ -18,7 +18,8 @@ partials of the state with respect to body GMs (STEAP (5.24)-(5.26)):
 Integration (mis.stdlib.propagators.integrators): DOP853 with the tableau of scipy's
 implementation (it takes the same steps as scipy's), a 7th-order interpolant per step (dense
 output; its three extra stages are evaluated on the arc's first sample), events located in
-the compiled loop with the semantics of base.locate_events (to 1e-6 s), a terminal impact on
+the compiled loop with the semantics of base.locate_events (to 1e-6 s; stopping conditions on
+any quantity, kind 'when', by base.locate_events itself on the arc's dense output), a terminal impact on
 every attracting body (base.with_impacts), and a step-count and a wall-time guard that raise
 PropagationError with the epoch reached. The loop runs in chunks of steps (256, doubling to
 8192), the wall-time guard being checked between chunks. `propagate_many(t0, x0s, t1)`
@@ -91,12 +92,13 @@ from mis.stdlib.forces import (
     rhs_positions,
 )
 from mis.stdlib.propagators import integrators as ig
-from mis.stdlib.propagators.base import Arc, EventHit, EventSpec, PropagationError, with_impacts
+from mis.stdlib.propagators.base import Arc, EventHit, EventSpec, PropagationError, locate_events, with_impacts
 
 POLE_RECORD = 2.0 * 86400.0  # s: the IAU pole is fitted by Chebyshev records of this length
 POLE_COEFFICIENTS = 6  # per record and axis (the Moon's monthly pole terms: < 1e-12 rad error)
 FIRST_CHUNK, LAST_CHUNK = 256, 8192  # steps per call of the compiled loop (doubling)
 HIT_BUFFER = 64
+CONDITION_SAMPLES = 4  # samples of a stopping condition's quantity per integration step
 ENSEMBLE_BATCH = 256  # members per call of the parallel ensemble loop (wall-time checks between)
 P_SRP = SRP_1AU * 1e3  # kg/(km s^2): N/m^2 = kg/(m s^2) = 1e3 kg/(km s^2)
 
@@ -288,8 +290,9 @@ class NBodyPropagator:
     def _events(self, events: Sequence[EventSpec]) -> tuple:
         key = tuple(events)
         if key not in self._event_cache:
-            specs = with_impacts(events, [self.center, *self.bodies])
-            for s in specs:
+            specs = [s for s in with_impacts(events, [self.center, *self.bodies]) if s.kind != "when"]
+            conditions = tuple(s for s in events if s.kind == "when")
+            for s in [*specs, *conditions]:
                 if s.body != self.center and s.body not in self.table:
                     raise ValueError(f"no ephemeris of {s.body} relative to {self.center} "
                                      f"for the event {s.kind}")
@@ -301,8 +304,22 @@ class NBodyPropagator:
                          dtype=np.int64),
                 np.array([self._radius(s) for s in specs], dtype=float),
                 np.array([s.terminal for s in specs], dtype=np.bool_),
+                conditions,
             )
         return self._event_cache[key]
+
+    def _conditions(self, conditions: Sequence[EventSpec], dense: _Dense, th: np.ndarray, t_end: float,
+                    direction: float) -> list[EventHit]:
+        """The stopping conditions (kind 'when', any quantity of stdlib/quantities.py), located on the
+        arc's dense output by base.locate_events: CONDITION_SAMPLES samples per integration step."""
+        if not conditions or th.shape[0] == 0:
+            return []
+        starts = th[:, 0]
+        ends = np.append(starts[1:], t_end)
+        frac = np.arange(CONDITION_SAMPLES) / CONDITION_SAMPLES
+        ts = np.append((starts[:, None] + (ends - starts)[:, None] * frac[None, :]).ravel(), t_end)
+        ts = ts[direction * (ts - ts[0]) >= 0.0]
+        return locate_events(dense, ts, conditions, self.body_state, [0.0] * len(conditions), self.env.body)
 
     def _check_start(self, t0: float, x0: np.ndarray) -> None:
         r = float(np.linalg.norm(x0[:3]))
@@ -330,7 +347,7 @@ class NBodyPropagator:
             return NBodyArc(t0, t1, x0, x0.copy(), self.center, lambda t: x0.copy(),
                             np.eye(6) if stm else None, theta=np.zeros((6, k)) if k else None,
                             theta_names=names)
-        everything, specs, kinds, ev_body, ev_value, ev_terminal = self._events(events)
+        everything, specs, kinds, ev_body, ev_value, ev_terminal, conditions = self._events(events)
         m = self.force_model(t0, t1, gm_partials, everything)
         n = 42 + 6 * k if (stm or k) else 6
         y = np.zeros(n)
@@ -380,8 +397,11 @@ class NBodyPropagator:
         hits.sort(key=lambda h: direction * h.et)
         th = np.concatenate(ths) if len(ths) > 1 else ths[0]
         yk = np.concatenate(yks) if len(yks) > 1 else yks[0]
+        dense = _Dense(m, th, yk, direction)
+        if conditions:
+            hits = sorted(hits + self._conditions(conditions, dense, th, t_end, direction), key=lambda h: direction * h.et)
         return NBodyArc(
-            t0, t_end, x0, y[:6].copy(), self.center, _Dense(m, th, yk, direction),
+            t0, t_end, x0, y[:6].copy(), self.center, dense,
             y[6:42].reshape(6, 6).copy() if stm else None, hits, stopped, steps,
             theta=y[42:].reshape(6, k).copy() if k else None, theta_names=names,
         )

@@ -317,7 +317,7 @@ class VirtualMassPropagator:
             if len(intervals) - block < EVENT_BLOCK and carry.t != t1 and not self.inside(carry):
                 continue
             ts = np.array([i.t0 for i in intervals[block:]] + [carry.t])
-            hits += locate_events(arc_dense(intervals[block:]), ts, specs, body_state, radii)
+            hits += locate_events(arc_dense(intervals[block:]), ts, specs, body_state, radii, self.env.body)
             block = len(intervals)
             if any(h.spec.terminal for h in hits):
                 break

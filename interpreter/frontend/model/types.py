@@ -2,10 +2,12 @@
 
 from __future__ import annotations
 
+import math
 from typing import Annotated, ClassVar, Literal
 
 from pydantic import Field, field_validator, model_validator
 
+from mis.stdlib import quantities
 from mis.stdlib.psd import semi_definite
 from mis.interpreter.frontend.model.base import Dim, MisModel, Ref
 from mis.stdlib.timescales import EpochError, to_et
@@ -34,8 +36,31 @@ EventName = Annotated[str, Ref("event")]
 
 Frame = Literal["ICRF", "EME2000", "ECLIPJ2000"]
 
-GEOMETRIC_EVENTS = ("periapsis", "apoapsis", "closest_approach", "soi_entry", "soi_exit", "impact", "node")
-GeometricKind = Literal["periapsis", "apoapsis", "closest_approach", "soi_entry", "soi_exit", "impact", "node"]
+GEOMETRIC_EVENTS = ("periapsis", "apoapsis", "closest_approach", "soi_entry", "soi_exit", "impact", "node",
+                    "ascending_node", "descending_node")
+GeometricKind = Literal["periapsis", "apoapsis", "closest_approach", "soi_entry", "soi_exit", "impact", "node",
+                        "ascending_node", "descending_node"]
+QuantityName = Literal[quantities.names()]  # type: ignore[valid-type]
+CROSSING_OPS = ("<", "<=", ">", ">=", "==")
+
+
+class Crossing(MisModel):
+    """A stopping condition: the epoch at which a quantity of the state about a body
+    (stdlib/quantities.py) crosses a value, `when altitude(Moon) < 120 km`: `<` and `<=` a
+    crossing downward, `>` and `>=` upward, `==` either way."""
+
+    quantity: QuantityName = Field(description="The quantity (stdlib/quantities.py), e.g. altitude.")
+    body: BodyName = Field(description="The body the quantity is about.")
+    op: Literal["<", "<=", ">", ">=", "=="] = Field(description="The crossing's direction.")
+    value: float = Field(description="The value crossed, in mis units of the quantity (km, km/s, rad, ...).")
+
+    def describe(self) -> str:
+        factor, unit = _SHOWN.get(quantities.QUANTITIES[self.quantity].dimension, (1.0, ""))
+        return f"when {self.quantity}({self.body}) {self.op} {self.value * factor:.10g}{unit}"
+
+
+_SHOWN = {"length": (1.0, " km"), "velocity": (1.0, " km/s"), "c3": (1.0, " km^2/s^2"),
+          "angle": (180.0 / math.pi, " deg")}  # how a condition's value is written back
 
 
 class Epoch(MisModel):
@@ -67,23 +92,31 @@ class TimeSpec(MisModel):
     """
 
     relation: Literal["at", "after"] = Field("at", description="`at` or `after` (ordering at equal epochs).")
-    base: Literal["T0", "epoch", "event", "geometric"] = Field(description="What the offset is counted from.")
+    base: Literal["T0", "epoch", "event", "geometric", "condition"] = Field(
+        description="What the offset is counted from.")
     epoch: Epoch | None = Field(None, description="The epoch, for base `epoch`.")
     event: EventName | None = Field(None, description="The event name, for base `event`.")
     geometric: GeometricKind | None = Field(None, description="The geometric event, for base `geometric`.")
     body: BodyName | None = Field(None, description="The body of a geometric event.")
     offset: Duration = Field(0.0, description="Offset from the base (s).")
     altitude: Length | None = Field(None, description="For impact(B, h): the altitude above B's radius.")
+    count: int = Field(1, ge=1, description="The n-th occurrence of the geometric event, counted along the "
+                       "trajectory as flown from the initial state: apoapsis(Earth, 3).")
+    condition: Crossing | None = Field(None, description="For base `condition`: the crossing, "
+                                       "`when altitude(Moon) < 120 km`.")
 
     @model_validator(mode="after")
     def _consistent(self) -> TimeSpec:
-        need = {"T0": (), "epoch": ("epoch",), "event": ("event",), "geometric": ("geometric", "body")}[self.base]
-        for name in ("epoch", "event", "geometric", "body"):
+        need = {"T0": (), "epoch": ("epoch",), "event": ("event",), "geometric": ("geometric", "body"),
+                "condition": ("condition",)}[self.base]
+        for name in ("epoch", "event", "geometric", "body", "condition"):
             present = getattr(self, name) is not None
             if present != (name in need):
                 raise ValueError(f"a time with base '{self.base}' {'needs' if name in need else 'cannot have'} '{name}'")
         if self.altitude is not None and self.geometric != "impact":
             raise ValueError("only impact(B, altitude) takes an altitude")
+        if self.count != 1 and (self.base != "geometric" or self.geometric == "impact"):
+            raise ValueError("only a geometric event other than impact takes a count: apoapsis(Earth, 3)")
         if self.relation == "after" and self.offset < 0:
             raise ValueError("'after' needs a non-negative offset; use 'at' for an earlier time")
         return self
@@ -93,7 +126,9 @@ class TimeSpec(MisModel):
             "T0": "T0",
             "epoch": f"{self.epoch.iso} {self.epoch.scale}" if self.epoch else "",
             "event": self.event or "",
-            "geometric": f"{self.geometric}({self.body}" + (f", {self.altitude:g} km)" if self.altitude else ")"),
+            "geometric": f"{self.geometric}({self.body}" + (f", {self.altitude:g} km)" if self.altitude else
+                                                            f", {self.count})" if self.count != 1 else ")"),
+            "condition": self.condition.describe() if self.condition else "",
         }[self.base]
         if self.offset:
             sign = "+" if self.offset > 0 else "-"

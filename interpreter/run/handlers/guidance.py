@@ -22,7 +22,7 @@ from typing import Any
 
 import numpy as np
 
-from mis.interpreter.frontend.graph import Node
+from mis.interpreter.frontend.graph import Node, root_of
 from mis.interpreter.frontend.model.scenario import MidcourseEvent, Target
 from mis.interpreter.navigation.simulation import execution_model
 from mis.interpreter.run.context import Failure, RunContext, crossing_projection, vehicle_elements
@@ -407,10 +407,11 @@ def _later(ctx: RunContext, node: Node, e: MidcourseEvent, dv: np.ndarray) -> di
     """Compute now, execute later (STEAP KMXQ 4): a burn scheduled at `execute`."""
     sc = ctx.scenario.vehicle(e.vehicle)
     t = e.execute
-    if t.base == "geometric":
+    if t.base in ("geometric", "condition"):
         burn = schedule_burn(ctx, node, "execute", math.nan, dv, isp=engine_isp(sc, e.engine), attitude="planned")
         burn.et = None
-        burn.root = ("geometric", t.geometric, t.body, t.altitude)
+        root = root_of(t)  # its n-th occurrence counted from now: those passed are added
+        burn.root = (*root[:4], root[4] + len(ctx.occurrences.get(root[1:4], [])))
         burn.offset = t.offset
         when = t.describe()
     else:

@@ -134,15 +134,19 @@ def _foldable(v: Any, lets: dict[str, Value]) -> bool:
     return isinstance(v, (st.BinOp, st.Attr)) or (isinstance(v, st.Call) and v.name in FUNCTIONS)
 
 
-def expand(node: Any, lets: dict[str, Value], errors: list[ExprError]) -> Any:
-    """`node` (a syntax tree) with its expressions and `let` names replaced by their values."""
+def expand(node: Any, lets: dict[str, Value], errors: list[ExprError], folded: list[st.Span] | None = None) -> Any:
+    """`node` (a syntax tree) with its expressions and `let` names replaced by their values (their
+    spans appended to `folded`: where the JSON form keeps the text as written)."""
     if isinstance(node, (list, tuple)):
-        return type(node)(expand(x, lets, errors) for x in node)
+        return type(node)(expand(x, lets, errors, folded) for x in node)
     if not is_dataclass(node) or isinstance(node, (st.Span, st.Number, st.Quantity)):
         return node
     if _foldable(node, lets):
         try:
-            return as_value(*evaluate(node, lets), node.span)
+            out = as_value(*evaluate(node, lets), node.span)
+            if folded is not None:
+                folded.append(node.span)
+            return out
         except _NotNumeric:
             pass
         except ExprError as e:
@@ -151,7 +155,7 @@ def expand(node: Any, lets: dict[str, Value], errors: list[ExprError]) -> Any:
     changes = {}
     for f in fields(node):
         old = getattr(node, f.name)
-        new = expand(old, lets, errors)
+        new = expand(old, lets, errors, folded)
         if new is not old:
             changes[f.name] = new
     return replace(node, **changes) if changes else node

@@ -32,7 +32,7 @@ from mis.interpreter.frontend.model.scenario import (
     Window,
 )
 from mis.interpreter.frontend.model.types import CROSSING_OPS, GEOMETRIC_EVENTS, Covariance, Epoch, Profile, TimeSpec
-from mis.interpreter.frontend.units import DIMENSIONS, UnitError, convert
+from mis.interpreter.frontend.units import DIMENSIONS, UnitError, convert, dimension_unit
 from mis.stdlib import quantities
 
 
@@ -373,6 +373,9 @@ class Lowering:
         self.failed: set[tuple] = set()  # paths whose value was refused here (no second report)
         self.units: dict[tuple, str] = {}  # the unit written at a path, to phrase limits in it
         self._current: tuple = ()  # the path of the value being converted
+        self.text = ""  # the document's text
+        self.folded: list[Span] = []  # where expansions replaced a let name or an expression
+        self.lets: list[dict[str, Any]] = []  # the JSON form's `lets`
 
     def error(self, bad: _Bad, path: tuple | None = None) -> None:
         self.diagnostics.append(Diagnostic(bad.message, bad.span, code="invalid", hints=bad.hints, fixes=bad.fixes))
@@ -382,6 +385,7 @@ class Lowering:
     # -- items
     def document(self, doc: st.Document) -> dict[str, Any]:
         out: dict[str, Any] = {}
+        self.text = doc.text
         seen_single: dict[str, st.Item] = {}
         names: dict[str, int] = {}
         for item in self._expanded(doc.items):
@@ -414,14 +418,46 @@ class Lowering:
                 "no 'mission' block: a scenario starts with mission \"TITLE\" { epoch ... }",
                 Span(first.line, first.column, first.line, first.column), code="missing"))
             self.failed.add(("mission",))
+        if self.lets:
+            out["lets"] = self.lets
+        written = self._written()
+        if written:
+            out["expressions"] = written
         return out
+
+    def _written(self) -> dict[str, str]:
+        """The fields whose value was written with a let name or an expression: JSON path -> the text
+        of the value as written (the innermost field whose span holds each expansion)."""
+        out: dict[str, str] = {}
+        fields_ = [(p, sp) for p, sp in self.spans.items() if p and isinstance(p[-1], str) and p not in self.failed]
+        for f in self.folded:
+            inside = [(sp.end - sp.start, p, sp) for p, sp in fields_ if sp.start <= f.start and f.end <= sp.end]
+            if not inside:
+                continue
+            _, path, span = min(inside, key=lambda x: (x[0], -len(x[1])))
+            out["/" + "/".join(str(k) for k in path)] = self._value_text(path, span)
+        return dict(sorted(out.items()))
+
+    def _value_text(self, path: tuple, span: Span) -> str:
+        """A field's value as written: its statement without the key (`r [r_lo, 0 km, 0 km]` -> the list)."""
+        text = self.text[span.start:span.end]
+        key = str(path[-1])
+        if path[-1] != "time" and text.startswith(key) and text[len(key):len(key) + 1] in (" ", "\t"):
+            text = text[len(key):]
+        return " ".join(text.split())
 
     def _expanded(self, items: list[st.Item]) -> list[st.Item]:
         """The items other than `let`, with the lets and expressions in them evaluated
         (interpreter/frontend/expressions.py)."""
         errors: list[ExprError] = []
         lets = lets_of(items, errors)
-        out = [expand(item, lets, errors) for item in items if item.category != "let"]
+        out = [expand(item, lets, errors, self.folded) for item in items if item.category != "let"]
+        for item in items:
+            if item.category == "let" and item.name in lets and item.value is not None:
+                value, dim = lets[item.name]
+                self.lets.append({"name": item.name, "expression": " ".join(
+                    self.text[item.value.span.start:item.value.span.end].split()), "value": value,
+                    "unit": dimension_unit(dim)})
         for e in errors:
             self.error(_Bad(e.message, e.span))
         return out

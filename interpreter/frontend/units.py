@@ -140,7 +140,11 @@ def convert(value: float, unit_text: str, expected: str) -> float:
 
 def mis_unit(expected: str) -> str:
     """The unit a quantity of this dimension has inside mis and in the JSON form: 'km/s^2'."""
-    dim = DIMENSIONS[expected][0]
+    return dimension_unit(DIMENSIONS[expected][0])
+
+
+def dimension_unit(dim: Dimension) -> str:
+    """The mis unit of a dimension: (1, -2, 0, 0) -> 'km/s^2', (0, 0, 0, 0) -> '1'."""
     num = [(sym, p) for sym, p in zip(("km", "s", "kg", "rad"), dim, strict=True) if p > 0]
     den = [(sym, -p) for sym, p in zip(("km", "s", "kg", "rad"), dim, strict=True) if p < 0]
 

@@ -92,3 +92,35 @@ def test_a_let_gives_an_altitude():
     assert aim.target.r_ca == pytest.approx(1837.4, abs=1e-9) and aim.target.altitude == 100.0
     (d,) = [d for d in check_text("let altitude = 1 km\n" + TEXT).diagnostics if d.severity == "error"]
     assert d.message == "'altitude' is a reserved name"
+
+
+def test_the_json_form_keeps_each_expression_and_its_value():
+    """Issue 16, item 1: the JSON form holds the values in the fields, and beside them each let as
+    written with its value, and each field written with an expression, as written."""
+    text = TEXT.replace("terminate at T0 + (1 h + 30 min) / 2",
+                        "predict low at when altitude(Moon) < h / 2\nterminate at T0 + (1 h + 30 min) / 2")
+    data = scenario(text).model_dump(by_alias=True)
+    lets = {x["name"]: x for x in data["lets"]}
+    assert lets["r_lo"] == {"name": "r_lo", "expression": "Moon.radius + h", "value": pytest.approx(1837.4),
+                            "unit": "km"}
+    assert lets["v_circ"]["unit"] == "km/s" and lets["tilt"]["value"] == pytest.approx(math.pi / 6)
+    assert data["expressions"] == {
+        "/events/0/state/r": "[r_lo, 0 km, 0 km]",
+        "/events/0/state/v": "[0 km/s, v_circ * cos(tilt), v_circ * sin(tilt)]",
+        "/events/1/time": "T0 + 2 * 30 min",
+        "/events/2/time/condition/value": "h / 2",
+        "/events/3/time": "T0 + (1 h + 30 min) / 2",
+    }
+    assert data["events"][0]["state"]["r"] == pytest.approx((1837.4, 0.0, 0.0))  # the value itself
+    assert data["events"][2]["time"]["condition"]["value"] == pytest.approx(50.0)
+    again = check_text(scenario(text).model_dump_json(by_alias=True), json_form=True)  # `mis run` reads it back
+    assert again.ok and again.loaded.scenario.lets == scenario(text).lets
+
+
+def test_the_formatter_keeps_conditions_and_counts_as_written():
+    text = TEXT + "predict low at when altitude(Moon) < h / 2\nterminate t2 at periapsis(Moon, 2)\n"
+    messy = text.replace("when altitude(Moon) < h / 2", "when  altitude( Moon )<h/2").replace(
+        "periapsis(Moon, 2)", "periapsis( Moon,2 )")
+    out, diags = formatted(messy)
+    assert diags == [] and out == formatted(text)[0]
+    assert "predict low at when altitude(Moon) < h / 2\n" in out and "at periapsis(Moon, 2)\n" in out

@@ -710,6 +710,15 @@ Event = Annotated[Union[tuple(k.model for k in written())], Field(discriminator=
 EVENT_CLASSES: dict[str, type[EventBase]] = {k.name: k.model for k in written()}
 
 
+class Let(MisModel):
+    """A named value, `let NAME = EXPR`, as written and as evaluated at check time."""
+
+    name: str = Field(description="The name.")
+    expression: str = Field(description="The expression as written in the .mis text.")
+    value: float = Field(description="Its value in mis units (km, s, kg, rad and their products).")
+    unit: str = Field(description="The mis unit of `value` ('km', 'km^3/s^2'; '1' for a plain number).")
+
+
 class Scenario(MisModel):
     """A whole .mis scenario."""
 
@@ -724,6 +733,11 @@ class Scenario(MisModel):
     events: list[Event] = Field(default_factory=list)
     montecarlo: MonteCarlo | None = None
     output: Output = Field(default_factory=Output)
+    lets: list[Let] = Field(default_factory=list, description="The file's `let` values, as written and "
+                            "evaluated (for readers: the fields hold the values).")
+    expressions: dict[str, str] = Field(
+        default_factory=dict, description="Where a field's value was written with a let name or an expression: "
+        "the field's path in this JSON form ('/events/0/state/r') -> its value as written ('[r_lo, 0 km, 0 km]').")
 
     def event(self, name: str) -> EventBase | None:
         return next((e for e in self.events if e.name == name), None)

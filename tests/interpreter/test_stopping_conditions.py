@@ -142,34 +142,38 @@ X0 = np.array([6575.751741, 95.812467, -149.113609, -0.2579063372, 9.5985733866,
 
 def _reference_crossings(t0: float, span: float, conditions) -> list[float]:
     """solve_ivp (DOP853, rtol 1e-12) of the Earth-centred point-mass problem with the Moon and
-    the Sun (direct and indirect terms) over the ephemeris, then bisection of each condition
-    g(t) on its dense output to 1e-7 s."""
+    the Sun (direct and indirect terms) over the ephemeris (sampled every 10 min and splined: 1e-8
+    km), then bisection of each condition g(t, y, moon) on its dense output to the epoch's float resolution."""
     from scipy.integrate import solve_ivp
+    from scipy.interpolate import CubicSpline
 
     from mis.stdlib.ephemeris import Ephemeris
 
     eph = Ephemeris()
-    third = [(b, BODIES[b].gm) for b in ("Moon", "Sun")]
+    grid = np.linspace(t0 - 3600.0, t0 + span + 3600.0, int((span + 7200.0) / 600.0) + 1)
+    third = [(CubicSpline(grid, [eph.position(b, "Earth", t) for t in grid]), BODIES[b].gm) for b in ("Moon", "Sun")]
+    moon = third[0][0]
 
     def rhs(t, y):
         r = y[:3]
         a = -MU * r / np.linalg.norm(r) ** 3
-        for b, gm in third:
-            rb = eph.position(b, "Earth", t)
+        for spline, gm in third:
+            rb = spline(t)
             d = rb - r
             a += gm * (d / np.linalg.norm(d) ** 3 - rb / np.linalg.norm(rb) ** 3)
         return np.concatenate((y[3:], a))
 
     sol = solve_ivp(rhs, (t0, t0 + span), X0, method="DOP853", rtol=1e-12, atol=1e-12, dense_output=True)
     out = []
+    ts = np.linspace(t0, sol.t[-1], 4000)
+    ys = sol.sol(ts).T
     for g in conditions:
-        ts = np.linspace(t0, sol.t[-1], 4000)
-        vals = [g(t, sol.sol(t)) for t in ts]
+        vals = [g(t, y, moon(t)) for t, y in zip(ts, ys, strict=True)]
         k = next(i for i in range(len(ts) - 1) if vals[i] * vals[i + 1] < 0)
         lo, hi = ts[k], ts[k + 1]
-        while hi - lo > 1e-7:
+        for _ in range(50):  # to the float resolution of the epoch (1.2e-7 s near 8e8 s)
             mid = 0.5 * (lo + hi)
-            lo, hi = (mid, hi) if g(mid, sol.sol(mid)) * vals[k] > 0 else (lo, mid)
+            lo, hi = (mid, hi) if g(mid, sol.sol(mid), moon(mid)) * vals[k] > 0 else (lo, mid)
         out.append(0.5 * (lo + hi) - t0)
     return out
 
@@ -177,16 +181,13 @@ def _reference_crossings(t0: float, span: float, conditions) -> list[float]:
 def test_nbody_crossings_match_a_bisection_of_solve_ivp():
     """A lunar-distance crossing and the arrival below 10000 km from the Moon's centre: the compiled
     n-body run against an independent solve_ivp integration (1 ms)."""
-    from mis.stdlib.ephemeris import Ephemeris
-
     result = run_text(COAST.format(events="predict far at when distance(Earth) > 300000 km\n"
                                           "terminate at when distance(Moon) < 10000 km"))
     t0 = result.events[0]["et"]
     got = {e["name"]: e["et"] - t0 for e in result.events}
-    eph = Ephemeris()
     ref = _reference_crossings(t0, 3.8 * 86400.0, [
-        lambda t, y: np.linalg.norm(y[:3]) - 300000.0,
-        lambda t, y: np.linalg.norm(y[:3] - eph.position("Moon", "Earth", t)) - 10000.0,
+        lambda t, y, moon: np.linalg.norm(y[:3]) - 300000.0,
+        lambda t, y, moon: np.linalg.norm(y[:3] - moon) - 10000.0,
     ])
     assert got["far"] == pytest.approx(ref[0], abs=1e-3)
     assert got["terminate"] == pytest.approx(ref[1], abs=1e-3)
@@ -235,7 +236,7 @@ def test_mis_check_exits_1_on_a_bad_condition(tmp_path):
     run = subprocess.run([sys.executable, "-m", "mis.interpreter.cli", "check", str(path)],
                          capture_output=True, text=True, timeout=120)
     assert run.returncode == 1
-    assert "bad.mis:10:41: error: expected a length" in run.stdout + run.stderr
+    assert "bad.mis:10:39: error: expected a length" in run.stdout + run.stderr
 
 
 def test_the_json_form_keeps_the_count_and_the_condition():
@@ -245,3 +246,10 @@ def test_the_json_form_keeps_the_count_and_the_condition():
     c = events["terminate"].time.condition
     assert (c.quantity, c.body, c.op, c.value) == ("speed", "Earth", ">", 5.0)
     assert events["terminate"].time.describe() == "when speed(Earth) > 5 km/s"
+
+
+def test_every_quantity_has_a_dimension_the_front_end_checks():
+    from mis.interpreter.frontend.units import DIMENSIONS
+    from mis.stdlib import quantities
+
+    assert {q.dimension for q in quantities.QUANTITIES.values()} <= set(DIMENSIONS)

@@ -166,6 +166,9 @@ class _Completer:
     def timing(
         self, toks: list[Tok], by_keyword: dict[str, Expected], after: bool = False
     ) -> list[Completion]:
+        when = _after_when(toks)
+        if when is not None:
+            return self.condition(when)
         args = split_args(toks)
         arg, _, fresh = self.position(args)
         if arg is None or (fresh and arg.keyword is None):
@@ -182,6 +185,9 @@ class _Completer:
         ki = key_info(cls, key.text)
         if ki is None:
             return []
+        when = _after_when(self.ctx.tokens[1:])
+        if when is not None and ki.expected.kind == "time":
+            return self.condition(when)
         args = split_args(self.ctx.tokens[1:])
         arg, index, fresh = self.position(args)
         exp = self.expected_at(ki, args, arg, index)
@@ -278,6 +284,8 @@ class _Completer:
             item = exp.item if exp.kind == "list" and exp.item is not None and not exp.dim else ANY
             return self.value(Arg(None, inner), item, after=after)
         last = toks[-1]
+        if last.kind == "op" and last.text in "+-*/" and exp.kind in ("time", "quantity", "list", "any"):
+            return self.lets()
         if last.kind == "number" or last.text == "]":
             dim = "duration" if exp.kind == "time" else exp.dim
             if exp.kind == "condition":
@@ -312,7 +320,11 @@ class _Completer:
                         sort=f"4{g}",
                     )
                 )
+            out.append(Completion("when", "keyword", "a stopping condition: when altitude(Moon) < 120 km",
+                                  insert_text="when ", sort="6when"))
             return out
+        if k == "quantity" or exp.dim:
+            return self.lets()
         if k == "ref" and exp.ref:
             return self.names(exp.ref)
         if k == "list" and exp.item is not None and not exp.dim:
@@ -328,6 +340,31 @@ class _Completer:
             ]
         if k == "profile":
             return [Completion("table", "function", "table([t, value], ...)", insert_text="table(")]
+        return []
+
+    def lets(self) -> list[Completion]:
+        """The `let` names, where a quantity is expected."""
+        return [Completion(n, "reference", "let", sort=f"2{n}") for n in self.index.names("let")]
+
+    def condition(self, toks: list[Tok]) -> list[Completion]:
+        """Inside `when QUANTITY(BODY) OP VALUE` (the tokens after `when`): quantities, bodies, lets, units."""
+        from mis.lsp.hover import quantity_doc
+        from mis.lsp.index import quantity_dimension
+        from mis.stdlib import quantities
+
+        opened = _open_bracket(toks)
+        if opened is not None:
+            i, _ = opened
+            return self.names("body") if not toks[i + 1:] else []
+        ops = [j for j, t in enumerate(toks) if t.kind == "op" and t.text in ("<", "<=", ">", ">=", "==")]
+        if not ops or (len(toks) == 1 and not self.ctx.spaced and toks[0].kind == "word"):
+            return [Completion(q, "function", quantities.QUANTITIES[q].doc, quantity_doc(q), insert_text=f"{q}(")
+                    for q in quantities.names()]
+        right = toks[ops[0] + 1:]
+        if not right or right[-1].kind == "op":
+            return self.lets()
+        if right[-1].kind == "number":
+            return self.units(quantity_dimension(toks[0].text))
         return []
 
     def choices(self, exp: Expected) -> list[Completion]:
@@ -384,6 +421,14 @@ def _plugin_spec(cls: type) -> catalog.PluginSpec | None:
 
     found = plugin_of(cls)
     return catalog.spec(*found) if found else None
+
+
+def _after_when(toks: list[Tok]) -> list[Tok] | None:
+    """The tokens after a `when` (a stopping condition being written), or None."""
+    for i, t in enumerate(toks):
+        if t.kind == "word" and t.text == "when":
+            return toks[i + 1:]
+    return None
 
 
 def _open_bracket(toks: list[Tok]) -> tuple[int, Tok] | None:

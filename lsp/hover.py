@@ -8,6 +8,7 @@ from dataclasses import dataclass
 from mis.grammar import syntax as st
 from mis.grammar.diagnostics import Span
 from mis.interpreter.frontend.expressions import as_value, lets_of
+from mis.interpreter.frontend.graph import describe_root
 from mis.interpreter.frontend.lower import _Bad, time_spec
 from mis.interpreter.frontend.units import DIMENSIONS, UnitError, convert, dimension_name, mis_unit, parse_unit
 from mis.lsp.analysis import Analysis
@@ -46,7 +47,9 @@ GEOMETRIC_DOCS = {
     "soi_entry": "entry into the body's sphere of influence",
     "soi_exit": "exit from the body's sphere of influence",
     "impact": "impact on the body's surface",
-    "node": "the next crossing of the body's equator",
+    "node": "the next crossing of the body's ICRF equatorial plane",
+    "ascending_node": "the next crossing of the body's ICRF equatorial plane northward",
+    "descending_node": "the next crossing of the body's ICRF equatorial plane southward",
 }
 
 
@@ -100,9 +103,23 @@ def _describe(a: Analysis, f: Fact) -> str:
             return (
                 f"**`{name}(BODY)`**: a geometric event, {GEOMETRIC_DOCS[name]}; "
                 "resolved when the trajectory gets there."
+                + ("" if name == "impact" else f" `{name}(BODY, N)`: its N-th occurrence, counted from the initial state.")
             )
         return CALL_DOCS.get(name, "")
+    if w == "quantity_name":
+        return quantity_doc(f.node.name)
     return ""  # keywords: their meaning is in the item's or key's hover
+
+
+def quantity_doc(name: str) -> str:
+    """A quantity of stdlib/quantities.py, as a stopping condition reads it."""
+    from mis.stdlib import quantities
+
+    q = quantities.QUANTITIES.get(name)
+    if q is None:
+        return ""
+    return (f"**`{name}(BODY)`**: {q.doc} ({q.dimension.replace('_', ' ')}); `when {name}(BODY) < VALUE` is the "
+            "epoch it crosses the value (downward; `>` upward, `==` either way).")
 
 
 def _let(a: Analysis, item: st.Item) -> str:
@@ -162,7 +179,7 @@ def _symbol(a: Analysis, s: Symbol) -> str:
             parts.append(f"at {_iso(node.et)}")
         elif node.dynamic:
             parts.append(
-                f"at {node.root[1]}({node.root[2]})" + _offset_text(node.offset) + ", found during the run"
+                f"at {describe_root(node.root)}" + _offset_text(node.offset) + ", found during the run"
             )
     return "\n\n".join(parts)
 
@@ -247,9 +264,10 @@ def _time(a: Analysis, f: Fact) -> str:
             return f"**at {_iso(node.et)}**" + _after_t0(a, node.et)
         if node.dynamic:
             return (
-                f"at {node.root[1]}({node.root[2]})"
+                f"at {describe_root(node.root)}"
                 + _offset_text(node.offset)
-                + ": a geometric event, found when the trajectory gets there"
+                + (": a condition, located" if node.root[1] == "when" else ": a geometric event, found")
+                + " when the trajectory gets there"
             )
     try:
         spec = time_spec(f.node)
@@ -272,6 +290,8 @@ def _time(a: Analysis, f: Fact) -> str:
         if node is not None and node.dynamic:
             return f"{spec['event']}{_offset_text(offset)}: after a geometric event, found during the run"
         return ""
+    if base == "condition":
+        return "a condition, located when the trajectory gets there"
     return (
         f"at {spec['geometric']}({spec['body']}){_offset_text(offset)}: a geometric event, "
         "found when the trajectory gets there"

@@ -45,6 +45,7 @@ DECLARED = {
 # statement models whose `name` defines a symbol (inside a spacecraft block)
 NAMED_PARTS: dict[type, str] = {Engine: "engine", Motor: "motor", Probe: "probe"}
 RENAMABLE = {
+    "let",
     "event",
     "station",
     "spacecraft",
@@ -202,6 +203,7 @@ class _Walker:
             self.fact(item.keyword_span, "keyword")
             if item.name_span is not None:
                 self.fact(item.name_span, "let", item)
+                self.index.symbols.append(Symbol("let", item.name, item.name_span, True))
             self.value(item.value, Expected("any"))
             return
         cls = item_class(item.keyword)
@@ -377,7 +379,7 @@ class _Walker:
                     self.value(x, Expected("any"))
         elif isinstance(v, st.Name):
             if v.name in self.lets and k not in ("ref", "choice", "bool"):
-                self.fact(v.span, "let", self.lets[v.name])
+                self._let_use(v)
             elif k == "ref" and exp.ref:
                 self.symbol(exp.ref, v.name, v.span, False)
             elif k in ("choice", "bool"):
@@ -423,6 +425,24 @@ class _Walker:
             for x in v:
                 self.value(x, exp)
 
+    def _let_use(self, v: st.Name) -> None:
+        """A use of a `let` name: hovers as its value, goes to (and renames with) its definition."""
+        self.fact(v.span, "let", self.lets[v.name])
+        self.index.symbols.append(Symbol("let", v.name, v.span, False))
+
+    def _condition(self, v: st.When) -> None:
+        """`when altitude(Moon) < 120 km`: the quantity, its body, the value of its dimension."""
+        self._keyword(v.keyword_span, "when")
+        q = v.condition.left
+        dim = None
+        if isinstance(q, st.Call):
+            self.fact(q.name_span, "quantity_name", q)
+            for a in q.args:
+                if isinstance(a, st.Name):
+                    self.symbol("body", a.name, a.span, False)
+            dim = quantity_dimension(q.name)
+        self.value(v.condition.right, Expected("quantity", dim=dim) if dim else Expected("any"))
+
     def time(self, v: Any, event: str | None = None) -> None:
         """A time expression: `T0 + 14 h`, an epoch, `mc1 + 2 h`, `periapsis(Moon) - 1 h`."""
         if v is None:
@@ -437,8 +457,12 @@ class _Walker:
         elif isinstance(v, st.Name):
             if v.name == "T0":
                 self.fact(v.span, "t0", v)
+            elif v.name in self.lets:
+                self._let_use(v)
             else:
                 self.symbol("event", v.name, v.span, False)
+        elif isinstance(v, st.When):
+            self._condition(v)
         elif isinstance(v, st.Call):
             self.fact(v.name_span, "call", v)
             if v.name in GEOMETRIC_EVENTS:
@@ -450,6 +474,14 @@ class _Walker:
         elif isinstance(v, st.ListValue):
             for x in v.items:
                 self.time(x)
+
+
+def quantity_dimension(name: str) -> str | None:
+    """The dimension of a quantity of stdlib/quantities.py ('ratio' for a plain number), or None."""
+    from mis.stdlib import quantities
+
+    q = quantities.QUANTITIES.get(name)
+    return q.dimension if q is not None and q.dimension != "ratio" else None
 
 
 def plugins_model(ki: KeyInfo) -> type[MisModel]:

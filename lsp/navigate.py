@@ -8,6 +8,7 @@ from mis.grammar.diagnostics import Span
 from mis.grammar.syntax import keywords
 from mis.lsp.context import KEYWORDS
 from mis.lsp.index import RENAMABLE, Index, Symbol
+from mis.stdlib.bodies import BODIES
 
 NAME_RE = re.compile(r"[A-Za-z_][A-Za-z0-9_]*")
 
@@ -50,6 +51,8 @@ def rename(index: Index, offset: int, new_name: str) -> list[tuple[Span, str]]:
     reserved = set(keywords("DECL_KIND")) | set(keywords("EVENT_KIND")) | set(KEYWORDS) | {"measure", "T0"}
     if new_name in reserved:
         raise RenameError(f"'{new_name}' is a keyword of the language")
+    if s.kind == "let" and (new_name in BODIES or new_name in ("T0", "altitude")):
+        raise RenameError(f"'{new_name}' is a reserved name")
     if s.kind == "world" and new_name not in ("assumed", "actual"):
         raise RenameError("a world is either 'assumed' or 'actual'")
     if new_name != s.name and index.definitions(s.kind, new_name):

@@ -125,7 +125,7 @@ class SemanticToken:
     modifiers: tuple[str, ...] = ()
 
 
-_PRIORITY = ("def", "ref", "plugin", "choice", "key", "item", "keyword", "unit", "t0", "call")
+_PRIORITY = ("def", "ref", "plugin", "choice", "key", "item", "keyword", "unit", "t0", "call", "quantity_name")
 
 
 def semantic_tokens(a: Analysis) -> list[SemanticToken]:
@@ -191,6 +191,7 @@ def _classify(kind: str, text: str, facts, prev_kind: str) -> tuple[str, tuple[s
             "unit": ("type", ()),
             "t0": ("variable", ("readonly", "defaultLibrary")),
             "call": ("function", ()),
+            "quantity_name": ("function", ()),
         }[w]
     if prev_kind == "datetime" and text in TIMESCALES:
         return "enumMember", ()

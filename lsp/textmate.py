@@ -111,7 +111,7 @@ def _values() -> dict[str, Any]:
                 "2": {"name": "support.constant.timescale.mis"},
             },
         },
-        "keyword": {"name": "keyword.other.mis", "match": "\\b(at|after|from|to|until|every|over)\\b"},
+        "keyword": {"name": "keyword.other.mis", "match": "\\b(at|after|from|to|until|every|over|when)\\b"},
         "constant": {
             "patterns": [
                 {"name": "constant.language.t0.mis", "match": "\\bT0\\b"},

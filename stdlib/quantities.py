@@ -5,15 +5,14 @@ A quantity is a function of the state relative to a body's centre (km, km/s, ICR
 body (its GM, equatorial radius and, for the angles, its pole): ``value(name, x_rel, body, et)``.
 Angles are measured in the body's equatorial frame of date (stdlib/frames.body_equatorial), so
 `inclination` about the Moon is the selenographic inclination an analyst means; `inclination_icrf`
-keeps the ICRF equator. Each entry states its dimension ("length", "angle", "velocity", ...), which the
-front end checks a goal's unit against.
+keeps the ICRF equator. Each entry states its dimension, a key of the front end's unit table
+(interpreter/frontend/units.py DIMENSIONS: "length", "angle", "velocity", "ratio", "c3"), which the
+front end checks a goal's or a condition's unit against. The module imports numpy and the numeric
+modules only when a value is computed, so that `mis check` and the language server read the
+names, dimensions and docs without them.
 
 Time-like quantities that depend on more than the state (flight time since an event) are the run's
 business, not this module's.
-
-The table itself is pure Python (numpy, the conics and the frames are imported when a value is
-computed), so `mis check` and the language server read the names and dimensions without the numeric
-core.
 """
 
 from __future__ import annotations
@@ -21,15 +20,12 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
-
 from typing import TYPE_CHECKING, Any
 
 from mis.stdlib.bodies import BODIES, Body
 
 if TYPE_CHECKING:
     import numpy as np
-
-    from mis.stdlib import conics
 
 
 @dataclass(frozen=True, slots=True)
@@ -43,11 +39,11 @@ class Quantity:
     fn: Callable[[np.ndarray, Body, float], float]
 
 
-def _r(x: Any) -> float:
+def _r(x: np.ndarray) -> float:
     return math.sqrt(float(x[0]) ** 2 + float(x[1]) ** 2 + float(x[2]) ** 2)
 
 
-def _v(x: Any) -> float:
+def _v(x: np.ndarray) -> float:
     return math.sqrt(float(x[3]) ** 2 + float(x[4]) ** 2 + float(x[5]) ** 2)
 
 
@@ -65,7 +61,7 @@ def equatorial_state(x_rel: np.ndarray, body: Body, et: float) -> np.ndarray:
     return np.concatenate((rot @ x[:3], rot @ x[3:6]))
 
 
-def elements(x_rel: np.ndarray, body: Body, et: float) -> conics.Elements:
+def elements(x_rel: np.ndarray, body: Body, et: float) -> Any:
     """Osculating classical elements about the body, angles in its equatorial frame of date."""
     from mis.stdlib import conics
 
@@ -85,24 +81,14 @@ def _pole(body: Body, et: float) -> np.ndarray:
 
 
 def _inclination_icrf(x: np.ndarray, body: Body, et: float) -> float:
-    import numpy as np
-
-    h = np.cross(x[:3], x[3:6])
-    return math.acos(max(-1.0, min(1.0, float(h[2] / np.linalg.norm(h)))))
+    hx, hy, hz = (x[1] * x[5] - x[2] * x[4], x[2] * x[3] - x[0] * x[5], x[0] * x[4] - x[1] * x[3])
+    return math.acos(max(-1.0, min(1.0, float(hz) / math.sqrt(float(hx * hx + hy * hy + hz * hz)))))
 
 
-def _b_plane(x: np.ndarray, body: Body, et: float) -> Any:
+def _bplane(x: np.ndarray, body: Body, et: float) -> Any:
     from mis.stdlib import bplane
 
     return bplane.bplane(x, body.gm, _pole(body, et))
-
-
-def _b_dot_t(x: np.ndarray, body: Body, et: float) -> float:
-    return _b_plane(x, body, et).b_dot_t
-
-
-def _b_dot_r(x: np.ndarray, body: Body, et: float) -> float:
-    return _b_plane(x, body, et).b_dot_r
 
 
 QUANTITIES: dict[str, Quantity] = {
@@ -141,9 +127,9 @@ QUANTITIES: dict[str, Quantity] = {
         Quantity("c3", "c3", "twice the energy: v_inf^2 when open",
                  lambda x, b, t: 2.0 * _energy(x, b, t)),
         Quantity("b_dot_t", "length", "B.T of the approach hyperbola (T in the body's equator)",
-                 _b_dot_t),
+                 lambda x, b, t: _bplane(x, b, t).b_dot_t),
         Quantity("b_dot_r", "length", "B.R of the approach hyperbola",
-                 _b_dot_r),
+                 lambda x, b, t: _bplane(x, b, t).b_dot_r),
     )
 }
 

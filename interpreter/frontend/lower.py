@@ -41,9 +41,9 @@ from mis.interpreter.frontend.model.targeting import (
     control_dimension,
     goal_dimension,
 )
-from mis.interpreter.frontend.model.types import GEOMETRIC_EVENTS, Covariance, Epoch, Profile, TimeSpec
+from mis.interpreter.frontend.model.types import CROSSING_OPS, GEOMETRIC_EVENTS, Covariance, Epoch, Profile, TimeSpec
 from mis.stdlib import quantities
-from mis.interpreter.frontend.units import DIMENSIONS, UnitError, convert
+from mis.interpreter.frontend.units import DIMENSIONS, UnitError, convert, dimension_unit
 
 
 class _Bad(Exception):
@@ -186,6 +186,7 @@ def _describe(v: Any) -> str:
         st.Number: "a number", st.Quantity: "a quantity", st.String: "a string", st.Name: "a name",
         st.Epoch: "an epoch", st.Call: "a call", st.ListValue: "a list", st.BinOp: "an expression",
         st.Neg: "a negative value", st.Compare: "a comparison", st.Ramp: "a ramp", st.Attr: "a body constant",
+        st.When: "a condition",
     }.get(type(v), "a value")
 
 
@@ -234,9 +235,11 @@ def _a(word: str) -> str:
 
 
 def time_spec(v: st.Value, relation: str = "at", spans: dict[tuple, Span] | None = None,
-              path: tuple = ()) -> dict[str, Any]:
-    """`T0 + 14 h`, an epoch, `mc1 + 2 h`, `periapsis(Moon) - 1 h` -> a TimeSpec dict
-    (recording the spans of the event and body names in `spans` under `path`)."""
+              path: tuple = (), dynamic: bool = True) -> dict[str, Any]:
+    """`T0 + 14 h`, an epoch, `mc1 + 2 h`, `periapsis(Moon) - 1 h`, `apoapsis(Earth, 3)`,
+    `when altitude(Moon) < 120 km` -> a TimeSpec dict (recording the spans of the event and body
+    names in `spans` under `path`). `dynamic`: the time may be an n-th occurrence or a condition
+    (an event's own time, a midcourse's `execute`), which the runner locates."""
     spans = {} if spans is None else spans
     offset = 0.0
     while isinstance(v, st.BinOp):
@@ -253,22 +256,63 @@ def time_spec(v: st.Value, relation: str = "at", spans: dict[tuple, Span] | None
     elif isinstance(v, st.Epoch):
         out.update(base="epoch", epoch={"iso": v.text, "scale": v.scale or "UTC"})
     elif isinstance(v, st.Call):
-        if v.name not in GEOMETRIC_EVENTS:
-            raise unknown_as_bad("geometric event", v.name, GEOMETRIC_EVENTS, v.name_span)
-        alt_ok = v.name == "impact" and len(v.args) == 2
-        if not (len(v.args) == 1 or alt_ok) or not isinstance(v.args[0], st.Name):
-            raise _Bad(f"{v.name}(...) takes one body name, e.g. {v.name}(Moon)"
-                       + (", and optionally an altitude: impact(Mars, 125 km)" if v.name == "impact" else ""), v.span)
-        out.update(base="geometric", geometric=v.name, body=v.args[0].name)
-        if alt_ok:
-            out["altitude"] = _quantity(v.args[1], "length")
-        spans[path + ("body",)] = v.args[0].span
-        spans[path + ("geometric",)] = v.name_span
+        out.update(_geometric(v, spans, path))
+    elif isinstance(v, st.When):
+        if offset:
+            raise _Bad("a condition takes no offset: time another event from it (`after low + 1 h`)", v.span)
+        out.update(base="condition", condition=_crossing(v.condition, spans, path + ("condition",)))
     else:
+        hint = (("a stopping condition is written `when altitude(Moon) < 120 km`",)
+                if isinstance(v, st.Compare) else ())
         raise _Bad(
-            "expected a time: T0, an epoch, an event name or a geometric event such as "
-            "periapsis(Moon), plus or minus durations", _span(v))
+            "expected a time: T0, an epoch, an event name, a geometric event such as "
+            "periapsis(Moon), plus or minus durations, or a condition `when ...`", _span(v), hint)
+    if not dynamic and (out.get("count", 1) != 1 or out["base"] == "condition"):
+        raise _Bad("an n-th occurrence or a `when` condition is taken as an event's time (at or after) "
+                   "and as a midcourse's `execute`, not here", _span(v))
     return out
+
+
+def _geometric(v: st.Call, spans: dict[tuple, Span], path: tuple) -> dict[str, Any]:
+    """`periapsis(Moon)`, `apoapsis(Earth, 3)` (the third), `impact(Mars, 125 km)` (an altitude)."""
+    if v.name not in GEOMETRIC_EVENTS:
+        raise unknown_as_bad("geometric event", v.name, GEOMETRIC_EVENTS, v.name_span)
+    impact = v.name == "impact"
+    if not 1 <= len(v.args) <= 2 or not isinstance(v.args[0], st.Name):
+        raise _Bad(f"{v.name}(...) takes one body name, e.g. {v.name}(Moon)"
+                   + (", and optionally an altitude: impact(Mars, 125 km)" if impact
+                      else f", and optionally which occurrence: {v.name}(Moon, 2)"), v.span)
+    out: dict[str, Any] = {"base": "geometric", "geometric": v.name, "body": v.args[0].name}
+    spans[path + ("body",)] = v.args[0].span
+    spans[path + ("geometric",)] = v.name_span
+    if len(v.args) == 2 and impact:
+        out["altitude"] = _quantity(v.args[1], "length")
+    elif len(v.args) == 2:
+        n = v.args[1]
+        if not (isinstance(n, st.Number) and n.value.is_integer() and n.value >= 1):
+            raise _Bad(f"the occurrence of {v.name}({v.args[0].name}, N) is a whole number from 1, e.g. "
+                       f"{v.name}({v.args[0].name}, 2) for the second", _span(n))
+        out["count"] = int(n.value)
+        spans[path + ("count",)] = n.span
+    return out
+
+
+def _crossing(c: st.Compare, spans: dict[tuple, Span], path: tuple) -> dict[str, Any]:
+    """`altitude(Moon) < 120 km` -> a Crossing dict, its value checked against the quantity's dimension."""
+    q = c.left
+    if not (isinstance(q, st.Call) and len(q.args) == 1 and isinstance(q.args[0], st.Name)):
+        raise _Bad("a condition compares a quantity of a body with a value, e.g. `when altitude(Moon) < 120 km`"
+                   f" (quantities: {', '.join(quantities.names())})", _span(q))
+    if q.name not in quantities.QUANTITIES:
+        raise unknown_as_bad("quantity", q.name, quantities.names(), q.name_span)
+    if c.op not in CROSSING_OPS:
+        raise _Bad(f"a condition is crossed with {', '.join(CROSSING_OPS)}, not {c.op}", c.span)
+    spans[path + ("quantity",)] = q.name_span
+    spans[path + ("body",)] = q.args[0].span
+    spans[path + ("value",)] = _span(c.right)
+    dim = quantities.QUANTITIES[q.name].dimension
+    value = _number(c.right) if dim == "ratio" and isinstance(c.right, (st.Number, st.Neg)) else _quantity(c.right, dim)
+    return {"quantity": q.name, "body": q.args[0].name, "op": c.op, "value": value}
 
 
 def unknown_as_bad(kind: str, word: str, choices: Sequence[str], span: Span | None) -> _Bad:
@@ -472,14 +516,16 @@ class ItemMemo:
 
     def moved_expansion(self, item: st.Item) -> tuple | None:
         """For an item of a chunk that only moved (`origins`), its expansion is left to be made
-        if the item it moved from had no expression errors (which would have to move too)."""
+        if the item it moved from had no expression errors (which would have to move too); the
+        spans its expressions folded (the JSON form's `expressions`) move with it."""
         origin = self.origins.get(id(item))
         if origin is None or origin[0] is not item:
             return None
         before = self.expanded.old.get((id(origin[1]),))
         if before is None or before[0] is not origin[1] or before[2]:
             return None
-        return (item, None, [])
+        _, _, lines, offset = origin
+        return (item, None, [], [st.shifted_span(s, lines, offset) for s in before[3]])
 
     def moved_lowering(self, item: st.Item, path: tuple, count: int | None) -> tuple | None:
         """The lowering of the item an unchanged item moved from, at the same path, with its spans
@@ -555,6 +601,9 @@ class Lowering:
         self.memo = memo
         self._lets: dict = {}
         self._expansions: dict[int, tuple] = {}  # id of an item -> (item, its expansion or None, errors)
+        self.text = ""  # the document's text
+        self.folded: list[Span] = []  # where expansions replaced a let name or an expression
+        self.lets: list[dict[str, Any]] = []  # the JSON form's `lets`
 
     def error(self, bad: _Bad, path: tuple | None = None) -> None:
         self.diagnostics.append(Diagnostic(bad.message, bad.span, code="invalid", hints=bad.hints, fixes=bad.fixes))
@@ -564,6 +613,7 @@ class Lowering:
     # -- items
     def document(self, doc: st.Document) -> dict[str, Any]:
         out: dict[str, Any] = {}
+        self.text = doc.text
         seen_single: dict[str, st.Item] = {}
         names: dict[str, int] = {}
         for item in self._expanded([i for i in doc.items if i.keyword != "scan"]):  # scans: scans.py
@@ -594,6 +644,11 @@ class Lowering:
                 "no 'mission' block: a scenario starts with mission \"TITLE\" { epoch ... }",
                 Span(first.line, first.column, first.line, first.column), code="missing"))
             self.failed.add(("mission",))
+        if self.lets:
+            out["lets"] = self.lets
+        written = self._written()
+        if written:
+            out["expressions"] = written
         return out
 
     def _declaration(self, item: st.Item, path: tuple, cls: type[MisModel]) -> dict[str, Any]:
@@ -639,10 +694,31 @@ class Lowering:
         """The item with its lets and expressions evaluated (`_expanded` made it, or left it to be
         made here for an item that moved, whose lowering may come from the memo)."""
         found = self._expansions.get(id(item))
-        if found is None or found[1] is None:
-            found = (item, expand(item, self._lets, []), [])
+        if found is None or found[1] is None:  # its folded spans were moved with it (moved_expansion)
+            found = (item, expand(item, self._lets, []), [], found[3] if found is not None else [])
             self._expansions[id(item)] = found
         return found[1]
+
+    def _written(self) -> dict[str, str]:
+        """The fields whose value was written with a let name or an expression: JSON path -> the text
+        of the value as written (the innermost field whose span holds each expansion)."""
+        out: dict[str, str] = {}
+        fields_ = [(p, sp) for p, sp in self.spans.items() if p and isinstance(p[-1], str) and p not in self.failed]
+        for f in self.folded:
+            inside = [(sp.end - sp.start, p, sp) for p, sp in fields_ if sp.start <= f.start and f.end <= sp.end]
+            if not inside:
+                continue
+            _, path, span = min(inside, key=lambda x: (x[0], -len(x[1])))
+            out["/" + "/".join(str(k) for k in path)] = self._value_text(path, span)
+        return dict(sorted(out.items()))
+
+    def _value_text(self, path: tuple, span: Span) -> str:
+        """A field's value as written: its statement without the key (`r [r_lo, 0 km, 0 km]` -> the list)."""
+        text = self.text[span.start:span.end]
+        key = str(path[-1])
+        if path[-1] != "time" and text.startswith(key) and text[len(key):len(key) + 1] in (" ", "\t"):
+            text = text[len(key):]
+        return " ".join(text.split())
 
     def _expanded(self, items: list[st.Item]) -> list[st.Item]:
         """The items other than `let` (their expansions, `_expansion`, made as their lowering
@@ -663,12 +739,20 @@ class Lowering:
                 found = memo.moved_expansion(item)
             if found is None:
                 mine: list[ExprError] = []
-                found = (item, expand(item, lets, mine), mine)
+                folded: list[Span] = []
+                found = (item, expand(item, lets, mine, folded), mine, folded)
             if memo is not None:
                 memo.expanded.put((id(item),), found)
             self._expansions[id(item)] = found
+            self.folded.extend(found[3])  # the JSON form's `expressions` (_written)
             out.append(item)
             errors.extend(found[2])
+        for item in items:
+            if item.category == "let" and item.name in lets and item.value is not None:
+                value, dim = lets[item.name]
+                self.lets.append({"name": item.name, "expression": " ".join(
+                    self.text[item.value.span.start:item.value.span.end].split()), "value": value,
+                    "unit": dimension_unit(dim)})
         for e in errors:
             self.error(_Bad(e.message, e.span))
         return out
@@ -716,7 +800,7 @@ class Lowering:
         """One time of a schedule's window, with the spans of the names it refers to."""
         if v is not None:
             self.spans[path] = v.span
-        return time_spec(v, spans=self.spans, path=path)
+        return time_spec(v, spans=self.spans, path=path, dynamic=False)
 
     # -- models
     def model(self, cls: type[MisModel], args: Sequence[st.Arg], kwargs: Sequence[st.KeywordArg],
@@ -904,7 +988,7 @@ class Lowering:
         if issubclass(base, TimeSpec):
             if first is None:
                 raise _Bad("expected a time", None)
-            return time_spec(first, spans=self.spans, path=self._current)
+            return time_spec(first, spans=self.spans, path=self._current, dynamic=self._current[-1:] == ("execute",))
         if issubclass(base, Epoch):
             if not isinstance(first, st.Epoch):
                 raise _Bad("expected an epoch such as 1973-06-10T12:15:00 UTC", _span(first))

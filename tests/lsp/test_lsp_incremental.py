@@ -90,7 +90,7 @@ def test_every_shipped_scenario_parses_as_the_whole_file_does():
 
 
 def test_an_edit_reparses_only_its_chunk():
-    text = TEXTS[0]
+    text = next(t for t in TEXTS if "500 kg" in t or "1200 kg" in t)
     parser = IncrementalParser()
     assert same_as_the_core(parser, text)
     cached = dict(parser._cache)

@@ -18,7 +18,9 @@ bit. (This holds only if ``sample`` draws from nothing else: no global numpy sta
 Where it runs
 -------------
 - ``workers=1``: in this process, no pool (the baseline of the benchmarks, and easy to debug).
-- ``workers=K`` (default: the CPUs this process may use): a pool of K spawned processes. Indices go out in
+- ``workers=K`` (default: the CPUs this process may use): a pool of K processes, started once per run
+  (``start_method``: forked on Linux after ``initializer`` has run in this process, so each worker
+  starts warm; spawned elsewhere). Indices go out in
   chunks sized to about ``CHUNK_SECONDS`` of work (measured as samples finish), so samples of a few
   microseconds are not dominated by inter-process traffic while long samples still go one by one.
 - ``scheduler=ADDRESS``: a Dask distributed cluster, in chunks sized the same way. The job is scattered
@@ -26,8 +28,9 @@ Where it runs
   ``connect_timeout_s``, raised before anything is written.
 
 ``initializer(job)``, when given, runs once in each worker before its first sample (the pool's
-initializer; a Dask worker plugin; in this process for ``workers=1``): it is where compiled propagators
-are loaded or JIT-warmed. What it prepares must live in the caller's own per-process cache (for example a
+initializer; a Dask worker plugin; in this process for ``workers=1``; for a forked pool also once in
+this process before the workers start, so that they inherit its result): it is where compiled
+propagators are loaded or JIT-warmed. What it prepares must live in the caller's own per-process cache (for example a
 ``functools.lru_cache`` on a function of the job: a Job hashes by its fingerprint).
 
 On disk: ``OUT/samples.duckdb``
@@ -70,7 +73,7 @@ import sys
 import time
 import traceback
 from collections import deque
-from collections.abc import Callable, Iterable, Mapping
+from collections.abc import Callable, Iterable, Iterator, Mapping
 from dataclasses import dataclass, field
 from datetime import UTC, datetime
 from pathlib import Path
@@ -209,8 +212,11 @@ def run_samples(sample: SampleFn, job: Job, samples: int, out: Path | str, *, wo
             if todo:
                 if backend is None:
                     k = min(workers or default_workers(), len(todo))
-                    backend = (_SerialBackend(initializer, job) if k <= 1
-                               else _PoolBackend(k, initializer, job))
+                    if k <= 1:
+                        backend = _SerialBackend(initializer, job)
+                    else:
+                        with store.released():  # forked workers must not inherit DuckDB's threads
+                            backend = _PoolBackend(k, initializer, job)
                 enabled = sys.stderr.isatty() if progress is None else progress
                 with _Bar(enabled, n, n - len(todo)) as bar:
                     ran = _drive(backend, store, sample, job, todo, bar, n)
@@ -365,6 +371,15 @@ class SampleStore:
             return dict(self.con.execute("SELECT key, value FROM meta").fetchall())
         except _duckdb().Error:
             return {}
+
+    @contextlib.contextmanager
+    def released(self) -> Iterator[None]:
+        """The connection closed inside the block (DuckDB's threads end with it) and opened again."""
+        self.con.close()
+        try:
+            yield
+        finally:
+            self.con = _connect_store(_duckdb(), self.path)
 
     def indices(self) -> set[int]:
         return {i for (i,) in self.con.execute("SELECT sample_index FROM samples").fetchall()}
@@ -570,9 +585,27 @@ def _exit_with_parent() -> None:
     threading.Thread(target=watch, name="mis-parent-watchdog", daemon=True).start()
 
 
+def start_method() -> str:
+    """How pool processes start: "fork" on Linux when this process runs no other Python thread (the
+    store's connection is closed while the pool starts, so no DuckDB thread either; OpenBLAS's
+    threads re-arm themselves across fork), else "spawn" (fork of a process with threads can
+    deadlock, and macOS does not support it well)."""
+    import threading
+
+    if sys.platform.startswith("linux") and threading.active_count() == 1:
+        return "fork"
+    return "spawn"
+
+
+def _ready() -> None:
+    """A no-op task: submitting it makes a fork pool start all of its processes at once."""
+
+
 class _PoolBackend:
-    """A pool of spawned processes (spawn, not fork: the parent has threads — DuckDB's, rich's — and
-    forking a threaded process can deadlock; spawn also behaves the same on every OS)."""
+    """A pool of processes started once per run. Forked (start_method) after the initializer has run
+    here, each worker starts with the state it prepared (imports, compiled propagators, the solved
+    initial states, caches) and does not pay for them again; spawned, each worker imports and runs
+    the initializer itself."""
 
     DIED = ("a worker process died (killed, out of memory, crashed in compiled code, "
             "or its initializer failed)")
@@ -581,8 +614,16 @@ class _PoolBackend:
         import multiprocessing
         from concurrent.futures import ProcessPoolExecutor
 
-        self.pool = ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("spawn"),
+        method = start_method()
+        if method == "fork" and initializer is not None:
+            try:  # here, once: the workers inherit what it prepared (its per-process caches)
+                initializer(job)
+            except Exception as e:
+                raise MonteCarloError(f"the worker initializer failed: {type(e).__name__}: {e}") from None
+        self.pool = ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context(method),
                                         initializer=_pool_init, initargs=(initializer, job))
+        if method == "fork":
+            self.pool.submit(_ready)  # fork every worker now, while this process has no other thread
         self.slots = 2 * workers
         self.futures: set[Any] = set()
 

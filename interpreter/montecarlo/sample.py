@@ -10,6 +10,7 @@ run's events, and are compared with covariance mode's predictions where both exi
 
 from __future__ import annotations
 
+import contextlib
 from functools import lru_cache
 from pathlib import Path
 from typing import Any
@@ -36,8 +37,20 @@ def _prepared(job: Job) -> tuple[Any, Any]:
 
 
 def initialize(job: Job) -> None:
-    """Per worker: load the scenario, solve its initial states and warm the compiled propagators."""
+    """Per worker: load the scenario, solve its initial states, and run one warm-up sample (its result
+    is dropped): the compiled propagators loaded, what a sample imports on first use (scipy.stats
+    for the NIS bounds) imported, and the per-epoch caches (the Earth orientation and the station
+    states at the measurement epochs) filled. A sample is a pure function of (job, index), so the
+    warm-up changes no result; a forked pool's workers inherit all of it (executor.start_method)."""
     _prepared(job)
+    with contextlib.suppress(Exception):  # a sample that raises is that sample's failure, not the run's
+        sample(job, 0)
+
+
+def solved_states(job: Job) -> dict:
+    """The initial states of the job's scenario as solved once per process (the nominal and
+    covariance runs of a Monte Carlo reuse those of its samples)."""
+    return _prepared(job)[1]
 
 
 def sample(job: Job, index: int) -> dict[str, Any]:
@@ -82,8 +95,13 @@ def _compact(e: dict[str, Any]) -> dict[str, Any]:
     return {k: e[k] for k in KEEP if k in e}
 
 
+def job_of(s: Any, seed: int) -> Job:
+    """The Monte Carlo job of a scenario: its JSON form, the seed, simulate mode."""
+    return Job(seed, s.model_dump(mode="json", by_alias=True), "simulate")
+
+
 def montecarlo(s: Any, seed: int, samples: int, out: Path, *, workers: int | None, scheduler: str | None,
                resume: bool, on_start: Any = None) -> MonteCarloRun:
-    job = Job(seed, s.model_dump(mode="json", by_alias=True), "simulate")
+    job = job_of(s, seed)
     return run_samples(sample, job, samples, out, workers=workers, scheduler=scheduler, resume=resume,
                        initializer=initialize, on_start=on_start)

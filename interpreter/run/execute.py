@@ -121,14 +121,18 @@ def run_montecarlo(s: Scenario, out: Path, *, samples: int, seed: int, workers: 
     mode's predictions when there is an initial covariance, and the nominal run (its trajectory in
     run.mcap and its events in summary.json) carrying the `montecarlo` block of statistics."""
     from mis.interpreter.montecarlo import statistics
-    from mis.interpreter.montecarlo.sample import montecarlo
+    from mis.interpreter.montecarlo.sample import job_of, montecarlo, solved_states
 
     out.mkdir(parents=True, exist_ok=True)
     # the folder says "running" once the job is accepted (a refused --resume leaves the last run as it was)
     mc = montecarlo(s, seed, samples, out, workers=workers, scheduler=scheduler, resume=resume,
                     on_start=lambda: files.begin(out, s.mission.title, "montecarlo"))
+    try:  # solved once per process: those of the samples when they ran here (the covariance and nominal
+        solved = solved_states(job_of(s, seed))  # runs reuse them), else now
+    except Failure:
+        solved = None  # the runs below report it
     has_covariance = any(e.kind == "initial" and e.covariance is not None for e in s.events)
-    predicted = run(s, "covariance", None) if has_covariance else None
+    predicted = run(s, "covariance", None, solved=solved) if has_covariance else None
     criteria = [statistics.Criterion(c.path, c.min, c.max, c.name)
                 for c in (s.montecarlo.criteria if s.montecarlo else [])]
     cov = {"events": predicted.events} if predicted is not None and predicted.status == "ok" else None
@@ -137,7 +141,7 @@ def run_montecarlo(s: Scenario, out: Path, *, samples: int, seed: int, workers: 
                  scheduler=scheduler, reused=mc.reused)
     recs = [*(recorders or []), _MonteCarloBlock(block),
             McapRecorder(out / "run.mcap", s.mission.center, env=environment(s)), SummaryRecorder(out / "summary.json")]
-    result = run(s, "nominal", None, recs)
+    result = run(s, "nominal", None, recs, solved=solved)
     result.mode = "montecarlo"
     return result
 

@@ -21,6 +21,7 @@ import duckdb
 import numpy as np
 import pytest
 
+from mis.interpreter.montecarlo import executor
 from mis.interpreter.montecarlo.executor import (
     STORE_NAME,
     Job,
@@ -75,7 +76,20 @@ def record_initialisation(job: Job) -> None:
 
 def initialised_here(job: Job, index: int) -> dict:
     pids = {p.name.split("-")[0] for p in Path(job.options["log_dir"]).iterdir()}
-    return {"index": index, "status": "ok", "reason": None, "initialised": str(os.getpid()) in pids}
+    return {"index": index, "status": "ok", "reason": None, "initialised": str(os.getpid()) in pids,
+            "pid": os.getpid()}
+
+
+PREPARED: dict[str, int] = {}  # what prepare_state made, in the process that ran it first
+
+
+def prepare_state(job: Job) -> None:
+    PREPARED.setdefault(job.options["marker"], os.getpid())
+
+
+def inherited_state(job: Job, index: int) -> dict:
+    return {"index": index, "status": "ok", "reason": None, "pid": os.getpid(),
+            "prepared_in": PREPARED[job.options["marker"]]}
 
 
 @pytest.fixture(scope="module")
@@ -271,8 +285,27 @@ def test_initializer_runs_once_in_each_pool_process_before_its_samples(tmp_path)
     run = run_samples(initialised_here, job, 200, tmp_path / "out", workers=2,
                       initializer=record_initialisation)
     assert all(r["initialised"] for r in run.results)
-    pids = [p.name.split("-")[0] for p in log.iterdir()]
-    assert len(pids) == len(set(pids)) == 2
+    pids = [p.name.split("-")[0] for p in log.iterdir() if p.name.split("-")[0] != str(os.getpid())]
+    assert len(pids) == len(set(pids)) == 2  # once in each worker (and, for a forked pool, once here)
+    assert len({r["pid"] for r in run.results}) == 2
+
+
+@pytest.mark.parametrize("method", ["fork", "spawn"])
+def test_a_pool_started_either_way_gives_the_results_of_one_worker(reference, tmp_path, monkeypatch, method):
+    if method == "fork" and not sys.platform.startswith("linux"):
+        pytest.skip("fork pools are used on Linux only")
+    monkeypatch.setattr(executor, "start_method", lambda: method)
+    assert run_samples(toy_sample, JOB, N, tmp_path, workers=2).results == reference
+
+
+def test_a_forked_pool_inherits_what_the_initializer_prepared_here(tmp_path, monkeypatch):
+    if not sys.platform.startswith("linux"):
+        pytest.skip("fork pools are used on Linux only")
+    monkeypatch.setattr(executor, "start_method", lambda: "fork")  # this test process may run Dask's threads
+    job = Job(seed=1, options={"marker": "warm"})
+    run = run_samples(inherited_state, job, 8, tmp_path, workers=2, initializer=prepare_state)
+    assert {r["prepared_in"] for r in run.results} == {os.getpid()}
+    assert len({r["pid"] for r in run.results} - {os.getpid()}) >= 1
 
 
 def test_initializer_runs_once_on_each_dask_worker(dask_cluster, tmp_path):

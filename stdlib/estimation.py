@@ -310,6 +310,9 @@ def _projections(p: Covariance, h_a: np.ndarray) -> tuple[np.ndarray, np.ndarray
 
 def _solve_innovation(j: np.ndarray, pht: np.ndarray) -> np.ndarray:
     """P H^T J^-1, or SingularInnovationError if J is singular to working precision."""
+    if j.shape == (1, 1) and math.isfinite(j[0, 0]) and j[0, 0] > 0.0:  # one scalar measurement:
+        inv = 1.0 / math.sqrt(float(j[0, 0]))  # J = L L^T, L = sqrt(J); the two triangular solves of
+        return (pht * inv) * inv  # cho_solve, as LAPACK/OpenBLAS do them (times 1/L), bit for bit
     j = symmetrize(j)
     if not np.all(np.isfinite(j)):
         raise SingularInnovationError("the innovation covariance J = H P H^T + R is not finite")

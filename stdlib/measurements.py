@@ -19,6 +19,7 @@ Parameter groups (``Measurement.partials`` keys; components in ``Measurement.nam
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field, replace
@@ -150,6 +151,31 @@ def station_state_and_jacobian(station: Station, et: float, dut1: float = 0.0,
 
 
 @dataclass(frozen=True)
+class StationGeometry:
+    """A station at an epoch: its ICRF state (6,) relative to the Earth's centre, d(state)/d(parameters)
+    (6xk) and its horizon normal in ICRF (3,; None without a horizon). Read-only arrays."""
+
+    state: np.ndarray
+    jacobian: np.ndarray
+    up: np.ndarray | None
+
+
+@functools.lru_cache(maxsize=16384)
+def station_geometry(station: Station, et: float, dut1: float = 0.0, model: str = "iau2006") -> StationGeometry:
+    """The station's geometry at `et` (station_state_and_jacobian and the ICRF horizon normal, with the
+    Earth orientation of `model`), memoised: every Monte Carlo sample measures from the same stations
+    at the same epochs (a station displaced by a drawn location error is another key)."""
+    earth = earth_fixed_and_rate(et, dut1, model=model)
+    state, jac = station_state_and_jacobian(station, et, dut1, earth)
+    up = station.fixed_up()
+    up_icrf = None if up is None else earth[0].T @ up
+    for a in (state, jac, up_icrf):
+        if a is not None:
+            a.setflags(write=False)
+    return StationGeometry(state, jac, up_icrf)
+
+
+@dataclass(frozen=True)
 class Visibility:
     visible: bool
     elevation: float | None  # rad; None for the geocentric station (no horizon)
@@ -157,15 +183,22 @@ class Visibility:
 
 
 def visibility(x_sc: np.ndarray, station: Station, et: float, min_elevation: float = 0.0,
-               dut1: float = 0.0, earth: tuple[np.ndarray, np.ndarray] | None = None) -> Visibility:
+               dut1: float = 0.0, earth: tuple[np.ndarray, np.ndarray] | None = None,
+               geometry: StationGeometry | None = None) -> Visibility:
     """Whether the spacecraft is above the station's elevation mask (geometric, at `et`).
-    `earth`: the Earth-fixed rotation and its rate at `et`, if already known (several stations)."""
-    up = station.fixed_up()
-    if up is None:
-        return Visibility(True, None, "geocentric station: no horizon")
-    earth = earth_fixed_and_rate(et, dut1) if earth is None else earth
-    state, _ = station_state_and_jacobian(station, et, dut1, earth)
-    up_icrf = earth[0].T @ up
+    `earth`: the Earth-fixed rotation and its rate at `et`, if already known (several stations);
+    `geometry`: the station's at `et` (station_geometry), if already known."""
+    if geometry is not None:
+        state, up_icrf = geometry.state, geometry.up
+        if up_icrf is None:
+            return Visibility(True, None, "geocentric station: no horizon")
+    else:
+        up = station.fixed_up()
+        if up is None:
+            return Visibility(True, None, "geocentric station: no horizon")
+        earth = earth_fixed_and_rate(et, dut1) if earth is None else earth
+        state, _ = station_state_and_jacobian(station, et, dut1, earth)
+        up_icrf = earth[0].T @ up
     el = elevation(state, np.asarray(x_sc, dtype=float), up_icrf)
     if el < min_elevation:
         return Visibility(False, el, f"elevation {math.degrees(el):.3f} deg is below the mask "
@@ -220,16 +253,21 @@ def _link(x_sc: np.ndarray, st: np.ndarray, inv_c: float, accel: np.ndarray):
     return rho, drho, rho_dot, (dnum - rho_dot * ddn) / dn
 
 
-def _ground(x_sc, station: Station, et: float, light_time: bool, acceleration, dut1: float, earth=None):
+def _ground(x_sc, station: Station, et: float, light_time: bool, acceleration, dut1: float, earth=None,
+            geometry: StationGeometry | None = None):
     x = np.asarray(x_sc, dtype=float)
-    st, dst = station_state_and_jacobian(station, et, dut1, earth)
+    if geometry is not None:
+        st, dst = geometry.state, geometry.jacobian
+    else:
+        st, dst = station_state_and_jacobian(station, et, dut1, earth)
     accel = np.zeros(3) if acceleration is None else np.asarray(acceleration, dtype=float)
     return _link(x, st, 1.0 / C_LIGHT if light_time else 0.0, accel), dst
 
 
 def station_range(x_sc: np.ndarray, station: Station, et: float, *, light_time: bool = False,
                   acceleration: np.ndarray | None = None, bias: float = 0.0,
-                  dut1: float = 0.0, earth: tuple[np.ndarray, np.ndarray] | None = None) -> Measurement:
+                  dut1: float = 0.0, earth: tuple[np.ndarray, np.ndarray] | None = None,
+                  geometry: StationGeometry | None = None) -> Measurement:
     """Range (km) from a ground station to the spacecraft at reception time `et` (TRAKS A).
 
     `x_sc`: spacecraft ICRF state relative to the Earth's centre at `et`. Without light time,
@@ -243,13 +281,14 @@ def station_range(x_sc: np.ndarray, station: Station, et: float, *, light_time: 
     geocentric frame, which is locally inertial. Station partials: d rho/d(r_s, v_s) chained with
     ``station_state_and_jacobian`` (STAPRL).
     """
-    (rho, drho, _, _), dst = _ground(x_sc, station, et, light_time, acceleration, dut1, earth)
+    (rho, drho, _, _), dst = _ground(x_sc, station, et, light_time, acceleration, dut1, earth, geometry)
     return _measurement(rho, drho[:6], {"station": (drho[6:] @ dst, station.names)}, bias)
 
 
 def station_range_rate(x_sc: np.ndarray, station: Station, et: float, *, light_time: bool = False,
                        acceleration: np.ndarray | None = None, bias: float = 0.0,
-                       dut1: float = 0.0, earth: tuple[np.ndarray, np.ndarray] | None = None) -> Measurement:
+                       dut1: float = 0.0, earth: tuple[np.ndarray, np.ndarray] | None = None,
+                       geometry: StationGeometry | None = None) -> Measurement:
     """Range-rate (km/s) seen by a ground station at reception time `et` (TRAKS B).
 
     Without light time rho_dot = rho_vec . rho_vec_dot / rho, with d/dr = rho_vec_dot/rho -
@@ -258,7 +297,7 @@ def station_range_rate(x_sc: np.ndarray, station: Station, et: float, *, light_t
     rho_dot = u.(v_t - v_s) / (1 + u.v_t/c) with v_t = v - tau a, and its exact partials for the model of
     ``station_range``.
     """
-    (_, _, rdot, drdot), dst = _ground(x_sc, station, et, light_time, acceleration, dut1, earth)
+    (_, _, rdot, drdot), dst = _ground(x_sc, station, et, light_time, acceleration, dut1, earth, geometry)
     return _measurement(rdot, drdot[:6], {"station": (drdot[6:] @ dst, station.names)}, bias)
 
 

@@ -24,7 +24,6 @@ from mis.stdlib import ephemeris_elements
 from mis.stdlib import measurements as mm
 from mis.stdlib.bodies import BODIES
 from mis.stdlib.environment import Environment
-from mis.stdlib.frames import earth_fixed_and_rate
 
 
 @dataclass(frozen=True)
@@ -89,18 +88,17 @@ class _Ground(_Base):
         return out
 
     def observe(self, et: float, x: np.ndarray, earth: tuple[np.ndarray, np.ndarray] | None = None) -> Observation | str:
-        """`earth`: the Earth-fixed rotation and rate at `et` (shared by the stations of an epoch, in
-        the default model); recomputed in the model of this measurement's environment if that is
-        another (`earth_orientation iau1976`)."""
+        """The station's geometry at `et` comes from measurements.station_geometry, memoised per
+        station, epoch and the Earth orientation model of this measurement's environment (`earth`,
+        the rotation a caller may have at hand, is not needed)."""
         site: GroundSite = self.refs["station"]
         model = self.env.earth_orientation if self.env is not None else "iau2006"
-        if earth is None or model != "iau2006":
-            earth = earth_fixed_and_rate(et, model=model)
-        vis = mm.visibility(x, site.station, et, site.min_elevation, earth=earth)
+        geometry = mm.station_geometry(site.station, et, 0.0, model)  # memoised: the same in every sample
+        vis = mm.visibility(x, site.station, et, site.min_elevation, geometry=geometry)
         if not vis.visible:
             return vis.reason
         try:
-            m = self.model(x, site.station, et, light_time=self.params.light_time, earth=earth)
+            m = self.model(x, site.station, et, light_time=self.params.light_time, geometry=geometry)
         except mm.MeasurementGeometryError as e:
             return str(e)
         prefix = site.name if site.station.names else None

@@ -12,6 +12,7 @@ Pure Python (no numpy), so the language server can resolve epochs for hover.
 
 from __future__ import annotations
 
+import functools
 import math
 import re
 from dataclasses import dataclass
@@ -173,8 +174,10 @@ def et_to_utc(et: float) -> Calendar:
     return Calendar(year, month, day, hour, minute, sec - hour * 3600 - minute * 60)
 
 
+@functools.lru_cache(maxsize=16384)
 def et_to_iso(et: float, digits: int = 3) -> str:
-    """ISO-8601 UTC text of an ET, e.g. '1973-06-10T12:15:00.000Z'."""
+    """ISO-8601 UTC text of an ET, e.g. '1973-06-10T12:15:00.000Z' (memoised: the records of every
+    Monte Carlo sample label the same measurement epochs)."""
     cal = et_to_utc(et)
     sec = round(cal.second, digits)
     if sec >= 60.0:  # rounding carried into the next minute: recompute from a nudged epoch

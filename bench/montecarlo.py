@@ -47,7 +47,9 @@ RUN_KEYS = ("store", "elapsed_s", "samples_per_s", "workers", "scheduler", "reus
 
 def mis_command() -> list[str]:
     script = Path(sys.executable).with_name("mis")
-    return [sys.executable, str(script)] if script.is_file() else [sys.executable, "-m", "mis.interpreter.cli"]
+    if script.is_file():
+        return [sys.executable, str(script)]
+    return [sys.executable, "-m", "mis.interpreter.cli"]
 
 
 def environment() -> dict[str, str]:
@@ -122,7 +124,8 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--samples", type=int, default=200)
     ap.add_argument("--baseline", type=int, default=20, help="samples in the in-process baseline")
-    ap.add_argument("--dask", action="store_true", help="also run through --scheduler on a local Dask cluster")
+    ap.add_argument("--dask", action="store_true",
+                    help="also run through --scheduler on a local Dask cluster")
     ap.add_argument("--profile", type=int, default=0, metavar="M", help="cProfile M warm samples")
     args = ap.parse_args()
 

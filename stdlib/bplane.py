@@ -24,7 +24,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from mis.stdlib.conics import cartesian_to_keplerian, time_since_periapsis
+from mis.stdlib.conics import cartesian_to_keplerian, cross3, time_since_periapsis
 
 OBLIQUITY_J2000 = math.radians(84381.448 / 3600.0)  # IAU 1976 obliquity of the ecliptic at J2000 (rad)
 
@@ -67,18 +67,18 @@ def _unit(v: np.ndarray, what: str) -> np.ndarray:
 def str_frame(s_hat: np.ndarray, pole: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """(T, R) of IMPACT (14)-(15): T = S x K / |S x K|, R = S x T. ValueError if S is along K."""
     k = _unit(np.asarray(pole, dtype=float), "the pole")
-    t_vec = np.cross(s_hat, k)
+    t_vec = cross3(s_hat, k)
     if float(np.linalg.norm(t_vec)) < 1e-12:
         raise ValueError("the asymptote is along the reference pole: T = S x K is undefined")
     t_hat = t_vec / np.linalg.norm(t_vec)
-    return t_hat, np.cross(s_hat, t_hat)
+    return t_hat, cross3(s_hat, t_hat)
 
 
 def _asymptote_and_b(x: np.ndarray, mu: float) -> tuple[np.ndarray, np.ndarray, float, float]:
     """(S, B, a, e) from IMPACT (2)-(13), (16) (Kizner's construction through P and Q)."""
     r_vec, v_vec = x[:3], x[3:6]
     r = float(np.linalg.norm(r_vec))
-    w = np.cross(r_vec, v_vec)
+    w = cross3(r_vec, v_vec)
     c = float(np.linalg.norm(w))  # (2)
     p = c * c / mu  # (4)
     a = r / (2.0 - r * float(v_vec @ v_vec) / mu)  # (5)
@@ -106,7 +106,7 @@ def bplane(x_rel: np.ndarray, mu: float, pole: np.ndarray) -> BPlane:
     r = float(np.linalg.norm(x[:3]))
     c3 = float(x[3:6] @ x[3:6]) - 2.0 * mu / r
     v_inf = math.sqrt(c3)
-    h_hat = _unit(np.cross(x[:3], x[3:6]), "the angular momentum")
+    h_hat = _unit(cross3(x[:3], x[3:6]), "the angular momentum")
     k = _unit(np.asarray(pole, dtype=float), "the pole")
     return BPlane(
         s_hat=s_hat, t_hat=t_hat, r_hat=r_hat, b_vec=b_vec,
@@ -124,7 +124,7 @@ def _pole_frame(pole: np.ndarray) -> np.ndarray:
     k = _unit(np.asarray(pole, dtype=float), "the pole")
     seed = np.array([1.0, 0.0, 0.0]) if abs(k[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
     e1 = _unit(seed - (seed @ k) * k, "the pole frame")
-    return np.array([e1, np.cross(k, e1), k])
+    return np.array([e1, cross3(k, e1), k])
 
 
 def desired_b(
@@ -154,7 +154,7 @@ def desired_b(
     # is exactly W = cos i K + sin i (K x R_A), which stays defined when S lies in the equator.
     si = math.sin(inclination)
     w_hat = frame.T @ np.array([-si * math.sin(node), si * math.cos(node), math.cos(inclination)])
-    b_hat = _unit(np.cross(s, w_hat), "S x W")  # (25)
+    b_hat = _unit(cross3(s, w_hat), "S x W")  # (25)
     b_mag = r_ca * math.sqrt(1.0 + 2.0 * mu / (r_ca * v_inf * v_inf))  # (26)
     t_hat, r_hat = str_frame(s, pole)
     return float(b_mag * b_hat @ t_hat), float(b_mag * b_hat @ r_hat)  # (27)
@@ -209,7 +209,7 @@ def _unit_jet(v: np.ndarray, dv: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 
 def _cross_jet(a, da, b, db) -> tuple[np.ndarray, np.ndarray]:
-    return np.cross(a, b), _skew(a) @ db - _skew(b) @ da
+    return cross3(a, b), _skew(a) @ db - _skew(b) @ da
 
 
 def _asymptote_jets(x: np.ndarray, mu: float):
@@ -252,7 +252,7 @@ def bplane_jacobian(x_rel: np.ndarray, mu: float, pole: np.ndarray) -> tuple[np.
         raise ValueError("not a hyperbola relative to the body (c3 <= 0)")
     s_hat, ds, b_vec, db = _asymptote_jets(x, mu)
     k = _unit(np.asarray(pole, dtype=float), "the pole")
-    t_hat, dt_hat = _unit_jet(np.cross(s_hat, k), -_skew(k) @ ds)  # d(S x K) = -K x dS
+    t_hat, dt_hat = _unit_jet(cross3(s_hat, k), -_skew(k) @ ds)  # d(S x K) = -K x dS
     r_hat, dr_hat = _cross_jet(s_hat, ds, t_hat, dt_hat)
     rn = float(np.linalg.norm(r))
     c3 = float(v @ v) - 2.0 * mu / rn

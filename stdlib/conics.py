@@ -78,6 +78,12 @@ class Elements:
         return TWO_PI * math.sqrt(self.a**3 / mu) if self.e < 1.0 else math.inf
 
 
+def cross3(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """a x b of 3-vectors, the products and differences of np.cross in its order (so the same bits),
+    without its ~50 us of axis handling a call (B-planes, elements and trims sit in loops)."""
+    return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]])
+
+
 def _wrap(angle: float) -> float:
     """Angle in [0, 2 pi)."""
     w = math.fmod(angle, TWO_PI)
@@ -124,7 +130,7 @@ def _plane_angles(h: np.ndarray) -> tuple[float, float, np.ndarray, np.ndarray]:
     else:
         raan = _wrap(math.atan2(h[0], -h[1]))  # CAREL (7): tan raan = W_x / (-W_y)
         n_hat = np.array([-h[1], h[0], 0.0]) / h_xy
-    m_hat = np.cross(h / hn, n_hat)
+    m_hat = cross3(h / hn, n_hat)
     return i, raan, n_hat, m_hat
 
 
@@ -136,7 +142,7 @@ def cartesian_to_keplerian(x: np.ndarray, mu: float) -> Elements:
     """
     x = np.asarray(x, dtype=float)
     r, v = x[:3], x[3:6]
-    h = np.cross(r, v)
+    h = cross3(r, v)
     hn = float(np.linalg.norm(h))
     if hn == 0.0 or hn < 1e-14 * float(np.linalg.norm(r) * np.linalg.norm(v)):
         raise ValueError("rectilinear state (r x v = 0): the elements are undefined")

@@ -391,7 +391,8 @@ def geodetic_to_ecef(lat: float, lon: float, alt: float) -> np.ndarray:
     ])
 
 
-def _local_vertical(station: np.ndarray, up: np.ndarray | None) -> np.ndarray:
+def local_vertical(station: np.ndarray, up: np.ndarray | None = None) -> np.ndarray:
+    """The unit normal of the station's horizon: `up` normalised, by default the station's radius."""
     vertical = station[:3] if up is None else np.asarray(up, dtype=float)
     return vertical / np.linalg.norm(vertical)
 
@@ -404,8 +405,13 @@ def elevation(station: np.ndarray, sc_state_rel_earth: np.ndarray, up: np.ndarra
     latitude).
     """
     station = np.asarray(station, dtype=float)
+    return elevation_above(station, sc_state_rel_earth, local_vertical(station, up))
+
+
+def elevation_above(station: np.ndarray, sc_state_rel_earth: np.ndarray, vertical: np.ndarray) -> float:
+    """`elevation` with the horizon's unit normal given (local_vertical, e.g. computed once)."""
     rho = np.asarray(sc_state_rel_earth, dtype=float)[:3] - station[:3]
-    sin_el = float(rho @ _local_vertical(station, up)) / float(np.linalg.norm(rho))
+    sin_el = float(rho @ vertical) / float(np.linalg.norm(rho))
     return math.asin(min(1.0, max(-1.0, sin_el)))
 
 

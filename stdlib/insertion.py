@@ -37,9 +37,15 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from mis.stdlib.conics import Elements, cartesian_to_keplerian, keplerian_to_cartesian, time_since_periapsis
+from mis.stdlib.conics import (
+    Elements,
+    cartesian_to_keplerian,
+    cross3,
+    keplerian_to_cartesian,
+    time_since_periapsis,
+)
 from mis.stdlib.kepler import kepler_step
-from mis.stdlib.trims import TrimCost, cross3, trim_cost
+from mis.stdlib.trims import TrimCost, trim_cost
 
 
 @dataclass(frozen=True)

@@ -28,7 +28,15 @@ from typing import ClassVar, Protocol
 import numpy as np
 
 from mis.stdlib.conics import Elements
-from mis.stdlib.frames import WGS84_A, WGS84_F, earth_fixed_and_rate, elevation, geodetic_to_ecef
+from mis.stdlib.frames import (
+    WGS84_A,
+    WGS84_F,
+    earth_fixed_and_rate,
+    elevation,
+    elevation_above,
+    geodetic_to_ecef,
+    local_vertical,
+)
 
 C_LIGHT = 299792.458  # km/s, speed of light (exact, SI definition)
 ELEMENT_NAMES = ("a", "e", "i", "raan", "argp", "M")
@@ -153,7 +161,7 @@ def station_state_and_jacobian(station: Station, et: float, dut1: float = 0.0,
 @dataclass(frozen=True)
 class StationGeometry:
     """A station at an epoch: its ICRF state (6,) relative to the Earth's centre, d(state)/d(parameters)
-    (6xk) and its horizon normal in ICRF (3,; None without a horizon). Read-only arrays."""
+    (6xk) and its horizon's unit normal in ICRF (3,; None without a horizon). Read-only arrays."""
 
     state: np.ndarray
     jacobian: np.ndarray
@@ -161,14 +169,15 @@ class StationGeometry:
 
 
 @functools.lru_cache(maxsize=16384)
-def station_geometry(station: Station, et: float, dut1: float = 0.0, model: str = "iau2006") -> StationGeometry:
+def station_geometry(station: Station, et: float, dut1: float = 0.0,
+                     model: str = "iau2006") -> StationGeometry:
     """The station's geometry at `et` (station_state_and_jacobian and the ICRF horizon normal, with the
     Earth orientation of `model`), memoised: every Monte Carlo sample measures from the same stations
     at the same epochs (a station displaced by a drawn location error is another key)."""
     earth = earth_fixed_and_rate(et, dut1, model=model)
     state, jac = station_state_and_jacobian(station, et, dut1, earth)
     up = station.fixed_up()
-    up_icrf = None if up is None else earth[0].T @ up
+    up_icrf = None if up is None else local_vertical(state, earth[0].T @ up)
     for a in (state, jac, up_icrf):
         if a is not None:
             a.setflags(write=False)
@@ -189,9 +198,9 @@ def visibility(x_sc: np.ndarray, station: Station, et: float, min_elevation: flo
     `earth`: the Earth-fixed rotation and its rate at `et`, if already known (several stations);
     `geometry`: the station's at `et` (station_geometry), if already known."""
     if geometry is not None:
-        state, up_icrf = geometry.state, geometry.up
-        if up_icrf is None:
+        if geometry.up is None:
             return Visibility(True, None, "geocentric station: no horizon")
+        el = elevation_above(geometry.state, np.asarray(x_sc, dtype=float), geometry.up)
     else:
         up = station.fixed_up()
         if up is None:
@@ -199,7 +208,7 @@ def visibility(x_sc: np.ndarray, station: Station, et: float, min_elevation: flo
         earth = earth_fixed_and_rate(et, dut1) if earth is None else earth
         state, _ = station_state_and_jacobian(station, et, dut1, earth)
         up_icrf = earth[0].T @ up
-    el = elevation(state, np.asarray(x_sc, dtype=float), up_icrf)
+        el = elevation(state, np.asarray(x_sc, dtype=float), up_icrf)
     if el < min_elevation:
         return Visibility(False, el, f"elevation {math.degrees(el):.3f} deg is below the mask "
                                      f"{math.degrees(min_elevation):.3f} deg")

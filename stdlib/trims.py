@@ -36,7 +36,13 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from mis.stdlib.burns import fuel_for_dv
-from mis.stdlib.conics import Elements, cartesian_to_keplerian, eccentricity_vector, time_since_periapsis
+from mis.stdlib.conics import (
+    Elements,
+    cartesian_to_keplerian,
+    cross3,
+    eccentricity_vector,
+    time_since_periapsis,
+)
 from mis.stdlib.kepler import kepler_step
 from mis.stdlib.targeting import TargetResult, solve
 
@@ -85,11 +91,6 @@ class TrimCost:
 
 def _unit(v: np.ndarray) -> np.ndarray:
     return v / math.sqrt(float(v @ v))
-
-
-def cross3(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """a x b for 3-vectors (np.cross costs ~50 us a call; the trim cost sits in optimiser loops)."""
-    return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]])
 
 
 def _intermediate(mu: float, x: np.ndarray, r_d: float):

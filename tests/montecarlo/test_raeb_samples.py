@@ -52,11 +52,13 @@ def numbers(x, path: str = "") -> dict[str, float]:
 
 @pytest.fixture(scope="module")
 def serial(tmp_path_factory):
-    return run_samples(sample, _job(), N, tmp_path_factory.mktemp("serial"), workers=1, initializer=initialize)
+    out = tmp_path_factory.mktemp("serial")
+    return run_samples(sample, _job(), N, out, workers=1, initializer=initialize)
 
 
 @pytest.mark.parametrize("method", ["fork", "spawn"])
-def test_two_workers_give_the_samples_and_statistics_of_one_bit_for_bit(serial, tmp_path, monkeypatch, method):
+def test_two_workers_give_the_samples_and_statistics_of_one_bit_for_bit(serial, tmp_path, monkeypatch,
+                                                                       method):
     if method == "fork" and not sys.platform.startswith("linux"):
         pytest.skip("fork pools are used on Linux only")
     monkeypatch.setattr(executor, "start_method", lambda: method)

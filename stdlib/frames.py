@@ -411,7 +411,7 @@ def elevation(station: np.ndarray, sc_state_rel_earth: np.ndarray, up: np.ndarra
 def elevation_above(station: np.ndarray, sc_state_rel_earth: np.ndarray, vertical: np.ndarray) -> float:
     """`elevation` with the horizon's unit normal given (local_vertical, e.g. computed once)."""
     rho = np.asarray(sc_state_rel_earth, dtype=float)[:3] - station[:3]
-    sin_el = float(rho @ vertical) / float(np.linalg.norm(rho))
+    sin_el = float(rho @ vertical) / math.sqrt(float(rho.dot(rho)))  # np.linalg.norm's sqrt(rho.rho)
     return math.asin(min(1.0, max(-1.0, sin_el)))
 
 

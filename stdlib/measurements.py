@@ -218,12 +218,24 @@ def visibility(x_sc: np.ndarray, station: Station, et: float, min_elevation: flo
 # ---- range and range-rate (TRAKS A, B) ------------------------------------------------------------
 
 
+def _norm(x: np.ndarray) -> float:
+    """|x| of a vector as np.linalg.norm computes it (sqrt of x.x), without its dispatch."""
+    return math.sqrt(float(x.dot(x)))
+
+
+_EYE3, _ZERO3 = np.eye(3), np.zeros((3, 3))
+_DV_DV = np.hstack((_ZERO3, _EYE3, _ZERO3, _ZERO3))  # d v / d z, z = [r, v, r_s, v_s]
+_DVS_DZ = np.hstack((_ZERO3, _ZERO3, _ZERO3, _EYE3))  # d v_s / d z
+for _a in (_EYE3, _ZERO3, _DV_DV, _DVS_DZ):
+    _a.setflags(write=False)
+
+
 def _light_time(r, v, a, r_s, inv_c: float) -> float:
     """Down-leg light time: tau = |r - tau v + tau^2 a / 2 - r_s| / c by fixed-point iteration
     (contraction |v|/c ~ 1e-5, so three or four passes reach the last bit)."""
-    tau = float(np.linalg.norm(r - r_s)) * inv_c
+    tau = _norm(r - r_s) * inv_c
     for _ in range(30):
-        new = float(np.linalg.norm(r - tau * v + 0.5 * tau * tau * a - r_s)) * inv_c
+        new = _norm(r - tau * v + 0.5 * tau * tau * a - r_s) * inv_c
         if abs(new - tau) <= 4.0 * np.finfo(float).eps * new:
             return new
         tau = new
@@ -241,22 +253,22 @@ def _link(x_sc: np.ndarray, st: np.ndarray, inv_c: float, accel: np.ndarray):
     r, v, r_s, v_s = x_sc[:3], x_sc[3:6], st[:3], st[3:6]
     tau = _light_time(r, v, accel, r_s, inv_c)
     rho_vec = r - tau * v + 0.5 * tau * tau * accel - r_s
-    rho = float(np.linalg.norm(rho_vec))
+    rho = _norm(rho_vec)
     if rho == 0.0:
         raise MeasurementGeometryError("the spacecraft is at the station: the range direction is undefined")
     u = rho_vec / rho
     v_t = v - tau * accel
-    eye, zero = np.eye(3), np.zeros((3, 3))
-    e_mat = np.hstack((eye, -tau * eye, -eye, zero))  # d rho_vec / dz at fixed tau
+    eye = _EYE3
+    e_mat = np.hstack((eye, -tau * eye, -eye, _ZERO3))  # d rho_vec / dz at fixed tau
     dn = 1.0 + inv_c * float(u @ v_t)
     dtau = inv_c * (u @ e_mat) / dn
-    drho_vec = e_mat - np.outer(v_t, dtau)
+    drho_vec = e_mat - v_t[:, None] * dtau[None, :]  # np.outer's product
     drho = u @ drho_vec
-    du = (drho_vec - np.outer(u, drho)) / rho
-    dv_t = np.hstack((zero, eye, zero, zero)) - np.outer(accel, dtau)
+    du = (drho_vec - u[:, None] * drho[None, :]) / rho
+    dv_t = _DV_DV - accel[:, None] * dtau[None, :]
     rel = v_t - v_s
     num = float(u @ rel)
-    dnum = rel @ du + u @ (dv_t - np.hstack((zero, zero, zero, eye)))
+    dnum = rel @ du + u @ (dv_t - _DVS_DZ)
     ddn = inv_c * (v_t @ du + u @ dv_t)
     rho_dot = num / dn
     return rho, drho, rho_dot, (dnum - rho_dot * ddn) / dn

@@ -14,6 +14,7 @@ import signal
 import socket
 import subprocess
 import sys
+import threading
 import time
 from pathlib import Path
 
@@ -316,6 +317,29 @@ def test_initializer_runs_once_on_each_dask_worker(dask_cluster, tmp_path):
                       initializer=record_initialisation)
     assert all(r["initialised"] for r in run.results)
     assert len(list(log.iterdir())) == len(dask_cluster.workers) == 2
+
+
+def test_pools_are_spawned_while_another_thread_runs():
+    stop = threading.Event()
+    other = threading.Thread(target=stop.wait)
+    other.start()
+    try:
+        assert executor.start_method() == "spawn"
+    finally:
+        stop.set()
+        other.join()
+
+
+def failing_initializer(job: Job) -> None:
+    raise OSError("toy: the compiled propagator cannot be loaded")
+
+
+@pytest.mark.parametrize("workers", [1, 2])
+def test_a_failing_initializer_is_a_clear_error(tmp_path, monkeypatch, workers):
+    if sys.platform.startswith("linux"):
+        monkeypatch.setattr(executor, "start_method", lambda: "fork")
+    with pytest.raises(MonteCarloError, match="initializer failed: OSError: toy: the compiled propagator"):
+        run_samples(toy_sample, JOB, 10, tmp_path, workers=workers, initializer=failing_initializer)
 
 
 def test_job_must_be_json_serialisable_with_a_non_negative_seed():

@@ -30,8 +30,9 @@ Where it runs
 ``initializer(job)``, when given, runs once in each worker before its first sample (the pool's
 initializer; a Dask worker plugin; in this process for ``workers=1``; for a forked pool also once in
 this process before the workers start, so that they inherit its result): it is where compiled
-propagators are loaded or JIT-warmed. What it prepares must live in the caller's own per-process cache (for example a
-``functools.lru_cache`` on a function of the job: a Job hashes by its fingerprint).
+propagators are loaded or JIT-warmed. What it prepares must live in the caller's own per-process
+cache (for example a ``functools.lru_cache`` on a function of the job: a Job hashes by its
+fingerprint).
 
 On disk: ``OUT/samples.duckdb``
 -------------------------------

@@ -5,8 +5,9 @@ midcourses, the solid-retro insertion).
     python bench/montecarlo.py [--samples 200] [--baseline 20] [--dask] [--profile 10]
 
 Prints, all measured in this one run:
+- the load average (the machine may be shared: the figures are only as good as it is quiet);
 - the baseline: the same sample run back to back in this process after a warm-up (no executor,
-  no store, no workers), ms per sample;
+  no store, no workers), wall and CPU ms per sample;
 - for `mis run --mode montecarlo --samples N --workers K`, K = 1 and 2 (the real command, a
   fresh process each): the wall time of the process, and the samples per second the executor
   reports (its `samples_per_s`: samples over the executor's wall time, worker start-up and the
@@ -62,15 +63,16 @@ def job() -> Job:
     return Job(s.montecarlo.seed, s.model_dump(mode="json", by_alias=True), "simulate")
 
 
-def baseline(j: Job, count: int) -> float:
-    """Seconds per sample, samples run in this process one after the other (after a warm-up)."""
+def baseline(j: Job, count: int) -> tuple[float, float]:
+    """Wall and CPU seconds per sample, samples run in this process one after the other (after a
+    warm-up). The CPU time is what a busy shared machine inflates least."""
     sample(j, 0)  # solves the zero iterate, loads the compiled propagator, imports what a sample needs
-    t = time.perf_counter()
+    t, c = time.perf_counter(), time.process_time()
     for i in range(1, count + 1):
         out = sample(j, i)
         if out["status"] != "ok":
             raise SystemExit(f"sample {i} failed: {out['reason']}")
-    return (time.perf_counter() - t) / count
+    return (time.perf_counter() - t) / count, (time.process_time() - c) / count
 
 
 def profile(j: Job, count: int, top: int = 25) -> str:
@@ -129,9 +131,12 @@ def main() -> None:
     ap.add_argument("--profile", type=int, default=0, metavar="M", help="cProfile M warm samples")
     args = ap.parse_args()
 
+    print(f"load average at the start: {os.getloadavg()[0]:.2f} "
+          "(2 cores; above ~0.5 the figures are pessimistic)")
     j = job()
-    per = baseline(j, args.baseline)
-    print(f"baseline: {per * 1e3:.1f} ms per sample in one process ({1 / per:.1f} samples/s)")
+    per, cpu = baseline(j, args.baseline)
+    print(f"baseline: {per * 1e3:.1f} ms per sample in one process ({1 / per:.1f} samples/s), "
+          f"{cpu * 1e3:.1f} ms of CPU")
     if args.profile:
         print(profile(j, args.profile))
     runs = {k: montecarlo(args.samples, ["--workers", str(k)]) for k in (1, 2)}
@@ -148,6 +153,7 @@ def main() -> None:
     identical = same(runs[1], runs[2])
     print(f"samples and statistics, 1 vs 2 workers: {identical} (goal identical: "
           f"{verdict(identical == 'identical')})")
+    print(f"load average at the end: {os.getloadavg()[0]:.2f}")
     if args.dask:
         d = dask_run(args.samples)
         if d is not None:

@@ -38,7 +38,7 @@ def _prepared(job: Job) -> tuple[Any, Any]:
 
 def initialize(job: Job) -> None:
     """Per worker: load the scenario, solve its initial states, and run one warm-up sample (its result
-    is dropped): the compiled propagators loaded, what a sample imports on first use (scipy.stats
+    is dropped): the compiled propagators loaded, what a sample imports on first use (scipy.special
     for the NIS bounds) imported, and the per-epoch caches (the Earth orientation and the station
     states at the measurement epochs) filled. A sample is a pure function of (job, index), so the
     warm-up changes no result; a forked pool's workers inherit all of it (executor.start_method)."""

@@ -1,7 +1,7 @@
 """Statistics of a Monte Carlo run (the `montecarlo` block of summary.json) and consistency diagnostics of
 one simulated run (NIS, NEES, STEAP's residual-ratio histogram, divergence). The χ² and normal quantiles
-are scipy.stats', imported inside the functions that need them, so that importing this module (as
-`mis check` may) does not import scipy.
+are scipy.special's (the functions scipy.stats evaluates), imported inside the functions that need
+them, so that importing this module (as `mis check` may) does not import scipy.
 
 What a sample result holds (the executor's contract, interpreter/montecarlo/executor.py)
 ------------------------------------------------------------------------------
@@ -65,21 +65,24 @@ def _probability(p: float) -> None:
 
 
 def normal_ppf(p: float) -> float:
-    """The standard normal quantile."""
-    from scipy import stats
+    """The standard normal quantile: scipy.special.ndtri, what scipy.stats.norm.ppf evaluates
+    (scipy.special alone imports in a fraction of scipy.stats' second, which every Monte Carlo
+    worker would pay)."""
+    from scipy import special
 
     _probability(p)
-    return float(stats.norm.ppf(p))
+    return float(special.ndtri(p))
 
 
 def chi2_ppf(p: float, dof: float) -> float:
-    """The χ² quantile."""
-    from scipy import stats
+    """The χ² quantile 2 P⁻¹(dof/2, p), P the regularised lower incomplete gamma function: what
+    scipy.stats.chi2.ppf evaluates (scipy.special.gammaincinv), the same bits."""
+    from scipy import special
 
     _probability(p)
     if dof <= 0:
         raise ValueError(f"χ² needs a positive number of degrees of freedom, not {dof}")
-    return float(stats.chi2.ppf(p, dof))
+    return float(2.0 * special.gammaincinv(0.5 * dof, p))
 
 
 def wilson_interval(successes: int, trials: int, confidence: float = 0.95) -> tuple[float, float]:

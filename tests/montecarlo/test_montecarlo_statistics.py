@@ -137,6 +137,13 @@ def test_chi2_and_normal_quantiles_match_scipy():
             assert st.chi2_ppf(p, dof) == pytest.approx(stats.chi2.ppf(p, dof), rel=1e-10)
     for p in (1e-7, 0.025, 0.3, 0.5, 0.975):
         assert st.normal_ppf(p) == pytest.approx(stats.norm.ppf(p), rel=1e-11)
+    # published tables (Abramowitz & Stegun 26.8 and 26.2) to their printed digits, and the closed
+    # form of 2 degrees of freedom (an exponential: -2 ln(1 - p))
+    assert st.chi2_ppf(0.95, 1) == pytest.approx(3.84146, abs=5e-6)
+    assert st.chi2_ppf(0.95, 10) == pytest.approx(18.3070, abs=5e-5)
+    assert st.normal_ppf(0.975) == pytest.approx(1.959964, abs=5e-7)
+    for p in (0.01, 0.5, 0.99):
+        assert st.chi2_ppf(p, 2) == pytest.approx(-2.0 * math.log1p(-p), rel=1e-13)
 
 
 def test_sigma_ratio_bounds_are_the_chi2_interval_of_the_sample_variance():

@@ -197,15 +197,17 @@ def check_covariance(p: np.ndarray, names: Sequence[str] | None = None, what: st
 def _positive_definite(p: np.ndarray, tol: float) -> np.ndarray | None:
     """The symmetrised p when it is finite, symmetric, every variance is > 0 and its correlation
     matrix + tol I has a Cholesky factor; None when any of that fails (check_covariance says why)."""
-    d = np.diag(p)
-    if not p.size or not np.all(d > 0.0) or not np.all(np.isfinite(p)):
+    d = p.diagonal()  # the guard runs at every step of a covariance: ndarray methods, not np.* wrappers
+    if not p.size or not (d > 0.0).all() or not np.isfinite(p).all():
         return None
-    if np.max(np.abs(p - p.T)) > 1e-8 * float(np.max(np.abs(p))):
+    if np.abs(p - p.T).max() > 1e-8 * float(np.abs(p).max()):
         return None
-    p = 0.5 * (p + p.T)
     sd = np.sqrt(d)
+    p = 0.5 * (p + p.T)
+    corr = p / (sd[:, None] * sd[None, :])  # np.outer's product
+    corr.flat[::len(d) + 1] += tol  # + tol I
     try:
-        np.linalg.cholesky(p / np.outer(sd, sd) + tol * np.eye(len(d)))
+        np.linalg.cholesky(corr)
     except np.linalg.LinAlgError:
         return None
     return p

@@ -7,7 +7,8 @@ midcourses, the solid-retro insertion).
 Prints, all measured in this one run:
 - the load average (the machine may be shared: the figures are only as good as it is quiet);
 - the baseline: the same sample run back to back in this process after a warm-up (no executor,
-  no store, no workers), wall and CPU ms per sample;
+  no store, no workers), wall and CPU ms per sample, the CPU seconds of the warm-up (the
+  start-up a run pays once), and from these an estimate of the figures below on 2 idle cores;
 - for `mis run --mode montecarlo --samples N --workers K`, K = 1 and 2 (the real command, a
   fresh process each): the wall time of the process, and the samples per second the executor
   reports (its `samples_per_s`: samples over the executor's wall time, worker start-up and the
@@ -63,16 +64,20 @@ def job() -> Job:
     return Job(s.montecarlo.seed, s.model_dump(mode="json", by_alias=True), "simulate")
 
 
-def baseline(j: Job, count: int) -> tuple[float, float]:
-    """Wall and CPU seconds per sample, samples run in this process one after the other (after a
-    warm-up). The CPU time is what a busy shared machine inflates least."""
-    sample(j, 0)  # solves the zero iterate, loads the compiled propagator, imports what a sample needs
+def baseline(j: Job, count: int) -> tuple[float, float, float]:
+    """Wall and CPU seconds per sample, samples run in this process one after the other after a
+    warm-up, and the CPU seconds of that warm-up (the zero iterate, the compiled propagator loaded,
+    what a sample imports): the start-up every run pays once. CPU time is what a busy shared machine
+    inflates least."""
+    c = time.process_time()
+    sample(j, 0)
+    start = time.process_time() - c
     t, c = time.perf_counter(), time.process_time()
     for i in range(1, count + 1):
         out = sample(j, i)
         if out["status"] != "ok":
             raise SystemExit(f"sample {i} failed: {out['reason']}")
-    return (time.perf_counter() - t) / count, (time.process_time() - c) / count
+    return (time.perf_counter() - t) / count, (time.process_time() - c) / count, start
 
 
 def profile(j: Job, count: int, top: int = 25) -> str:
@@ -134,9 +139,13 @@ def main() -> None:
     print(f"load average at the start: {os.getloadavg()[0]:.2f} "
           "(2 cores; above ~0.5 the figures are pessimistic)")
     j = job()
-    per, cpu = baseline(j, args.baseline)
+    per, cpu, start = baseline(j, args.baseline)
     print(f"baseline: {per * 1e3:.1f} ms per sample in one process ({1 / per:.1f} samples/s), "
-          f"{cpu * 1e3:.1f} ms of CPU")
+          f"{cpu * 1e3:.1f} ms of CPU; start-up {start:.2f} s of CPU")
+    one, two = start + args.samples * cpu, start + args.samples * cpu / 2
+    print(f"estimate from CPU time for 2 idle cores (not a measurement): {args.samples} samples in "
+          f"{one:.1f} s on 1 worker, {two:.1f} s on 2 ({one / two:.2f}x); {GOAL_SAMPLES} samples in "
+          f"{start + GOAL_SAMPLES * cpu / 2:.1f} s")
     if args.profile:
         print(profile(j, args.profile))
     runs = {k: montecarlo(args.samples, ["--workers", str(k)]) for k in (1, 2)}

@@ -197,15 +197,17 @@ def check_covariance(p: np.ndarray, names: Sequence[str] | None = None, what: st
 def _positive_definite(p: np.ndarray, tol: float) -> np.ndarray | None:
     """The symmetrised p when it is finite, symmetric, every variance is > 0 and its correlation
     matrix + tol I has a Cholesky factor; None when any of that fails (check_covariance says why)."""
-    d = np.diag(p)
-    if not p.size or not np.all(d > 0.0) or not np.all(np.isfinite(p)):
+    d = p.diagonal()  # the guard runs at every step of a covariance: ndarray methods, not np.* wrappers
+    if not p.size or not (d > 0.0).all() or not np.isfinite(p).all():
         return None
-    if np.max(np.abs(p - p.T)) > 1e-8 * float(np.max(np.abs(p))):
+    if np.abs(p - p.T).max() > 1e-8 * float(np.abs(p).max()):
         return None
-    p = 0.5 * (p + p.T)
     sd = np.sqrt(d)
+    p = 0.5 * (p + p.T)
+    corr = p / (sd[:, None] * sd[None, :])  # np.outer's product
+    corr.flat[::len(d) + 1] += tol  # + tol I
     try:
-        np.linalg.cholesky(p / np.outer(sd, sd) + tol * np.eye(len(d)))
+        np.linalg.cholesky(corr)
     except np.linalg.LinAlgError:
         return None
     return p
@@ -310,6 +312,9 @@ def _projections(p: Covariance, h_a: np.ndarray) -> tuple[np.ndarray, np.ndarray
 
 def _solve_innovation(j: np.ndarray, pht: np.ndarray) -> np.ndarray:
     """P H^T J^-1, or SingularInnovationError if J is singular to working precision."""
+    if j.shape == (1, 1) and math.isfinite(j[0, 0]) and j[0, 0] > 0.0:  # one scalar measurement:
+        inv = 1.0 / math.sqrt(float(j[0, 0]))  # J = L L^T, L = sqrt(J); the two triangular solves of
+        return (pht * inv) * inv  # cho_solve, as LAPACK/OpenBLAS do them (times 1/L), bit for bit
     j = symmetrize(j)
     if not np.all(np.isfinite(j)):
         raise SingularInnovationError("the innovation covariance J = H P H^T + R is not finite")

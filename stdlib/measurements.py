@@ -19,6 +19,7 @@ Parameter groups (``Measurement.partials`` keys; components in ``Measurement.nam
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field, replace
@@ -27,7 +28,15 @@ from typing import ClassVar, Protocol
 import numpy as np
 
 from mis.stdlib.conics import Elements
-from mis.stdlib.frames import WGS84_A, WGS84_F, earth_fixed_and_rate, elevation, geodetic_to_ecef
+from mis.stdlib.frames import (
+    WGS84_A,
+    WGS84_F,
+    earth_fixed_and_rate,
+    elevation,
+    elevation_above,
+    geodetic_to_ecef,
+    local_vertical,
+)
 
 C_LIGHT = 299792.458  # km/s, speed of light (exact, SI definition)
 ELEMENT_NAMES = ("a", "e", "i", "raan", "argp", "M")
@@ -150,6 +159,32 @@ def station_state_and_jacobian(station: Station, et: float, dut1: float = 0.0,
 
 
 @dataclass(frozen=True)
+class StationGeometry:
+    """A station at an epoch: its ICRF state (6,) relative to the Earth's centre, d(state)/d(parameters)
+    (6xk) and its horizon's unit normal in ICRF (3,; None without a horizon). Read-only arrays."""
+
+    state: np.ndarray
+    jacobian: np.ndarray
+    up: np.ndarray | None
+
+
+@functools.lru_cache(maxsize=16384)
+def station_geometry(station: Station, et: float, dut1: float = 0.0,
+                     model: str = "iau2006") -> StationGeometry:
+    """The station's geometry at `et` (station_state_and_jacobian and the ICRF horizon normal, with the
+    Earth orientation of `model`), memoised: every Monte Carlo sample measures from the same stations
+    at the same epochs (a station displaced by a drawn location error is another key)."""
+    earth = earth_fixed_and_rate(et, dut1, model=model)
+    state, jac = station_state_and_jacobian(station, et, dut1, earth)
+    up = station.fixed_up()
+    up_icrf = None if up is None else local_vertical(state, earth[0].T @ up)
+    for a in (state, jac, up_icrf):
+        if a is not None:
+            a.setflags(write=False)
+    return StationGeometry(state, jac, up_icrf)
+
+
+@dataclass(frozen=True)
 class Visibility:
     visible: bool
     elevation: float | None  # rad; None for the geocentric station (no horizon)
@@ -157,16 +192,23 @@ class Visibility:
 
 
 def visibility(x_sc: np.ndarray, station: Station, et: float, min_elevation: float = 0.0,
-               dut1: float = 0.0, earth: tuple[np.ndarray, np.ndarray] | None = None) -> Visibility:
+               dut1: float = 0.0, earth: tuple[np.ndarray, np.ndarray] | None = None,
+               geometry: StationGeometry | None = None) -> Visibility:
     """Whether the spacecraft is above the station's elevation mask (geometric, at `et`).
-    `earth`: the Earth-fixed rotation and its rate at `et`, if already known (several stations)."""
-    up = station.fixed_up()
-    if up is None:
-        return Visibility(True, None, "geocentric station: no horizon")
-    earth = earth_fixed_and_rate(et, dut1) if earth is None else earth
-    state, _ = station_state_and_jacobian(station, et, dut1, earth)
-    up_icrf = earth[0].T @ up
-    el = elevation(state, np.asarray(x_sc, dtype=float), up_icrf)
+    `earth`: the Earth-fixed rotation and its rate at `et`, if already known (several stations);
+    `geometry`: the station's at `et` (station_geometry), if already known."""
+    if geometry is not None:
+        if geometry.up is None:
+            return Visibility(True, None, "geocentric station: no horizon")
+        el = elevation_above(geometry.state, np.asarray(x_sc, dtype=float), geometry.up)
+    else:
+        up = station.fixed_up()
+        if up is None:
+            return Visibility(True, None, "geocentric station: no horizon")
+        earth = earth_fixed_and_rate(et, dut1) if earth is None else earth
+        state, _ = station_state_and_jacobian(station, et, dut1, earth)
+        up_icrf = earth[0].T @ up
+        el = elevation(state, np.asarray(x_sc, dtype=float), up_icrf)
     if el < min_elevation:
         return Visibility(False, el, f"elevation {math.degrees(el):.3f} deg is below the mask "
                                      f"{math.degrees(min_elevation):.3f} deg")
@@ -176,12 +218,24 @@ def visibility(x_sc: np.ndarray, station: Station, et: float, min_elevation: flo
 # ---- range and range-rate (TRAKS A, B) ------------------------------------------------------------
 
 
+def _norm(x: np.ndarray) -> float:
+    """|x| of a vector as np.linalg.norm computes it (sqrt of x.x), without its dispatch."""
+    return math.sqrt(float(x.dot(x)))
+
+
+_EYE3, _ZERO3 = np.eye(3), np.zeros((3, 3))
+_DV_DV = np.hstack((_ZERO3, _EYE3, _ZERO3, _ZERO3))  # d v / d z, z = [r, v, r_s, v_s]
+_DVS_DZ = np.hstack((_ZERO3, _ZERO3, _ZERO3, _EYE3))  # d v_s / d z
+for _a in (_EYE3, _ZERO3, _DV_DV, _DVS_DZ):
+    _a.setflags(write=False)
+
+
 def _light_time(r, v, a, r_s, inv_c: float) -> float:
     """Down-leg light time: tau = |r - tau v + tau^2 a / 2 - r_s| / c by fixed-point iteration
     (contraction |v|/c ~ 1e-5, so three or four passes reach the last bit)."""
-    tau = float(np.linalg.norm(r - r_s)) * inv_c
+    tau = _norm(r - r_s) * inv_c
     for _ in range(30):
-        new = float(np.linalg.norm(r - tau * v + 0.5 * tau * tau * a - r_s)) * inv_c
+        new = _norm(r - tau * v + 0.5 * tau * tau * a - r_s) * inv_c
         if abs(new - tau) <= 4.0 * np.finfo(float).eps * new:
             return new
         tau = new
@@ -199,37 +253,42 @@ def _link(x_sc: np.ndarray, st: np.ndarray, inv_c: float, accel: np.ndarray):
     r, v, r_s, v_s = x_sc[:3], x_sc[3:6], st[:3], st[3:6]
     tau = _light_time(r, v, accel, r_s, inv_c)
     rho_vec = r - tau * v + 0.5 * tau * tau * accel - r_s
-    rho = float(np.linalg.norm(rho_vec))
+    rho = _norm(rho_vec)
     if rho == 0.0:
         raise MeasurementGeometryError("the spacecraft is at the station: the range direction is undefined")
     u = rho_vec / rho
     v_t = v - tau * accel
-    eye, zero = np.eye(3), np.zeros((3, 3))
-    e_mat = np.hstack((eye, -tau * eye, -eye, zero))  # d rho_vec / dz at fixed tau
+    eye = _EYE3
+    e_mat = np.hstack((eye, -tau * eye, -eye, _ZERO3))  # d rho_vec / dz at fixed tau
     dn = 1.0 + inv_c * float(u @ v_t)
     dtau = inv_c * (u @ e_mat) / dn
-    drho_vec = e_mat - np.outer(v_t, dtau)
+    drho_vec = e_mat - v_t[:, None] * dtau[None, :]  # np.outer's product
     drho = u @ drho_vec
-    du = (drho_vec - np.outer(u, drho)) / rho
-    dv_t = np.hstack((zero, eye, zero, zero)) - np.outer(accel, dtau)
+    du = (drho_vec - u[:, None] * drho[None, :]) / rho
+    dv_t = _DV_DV - accel[:, None] * dtau[None, :]
     rel = v_t - v_s
     num = float(u @ rel)
-    dnum = rel @ du + u @ (dv_t - np.hstack((zero, zero, zero, eye)))
+    dnum = rel @ du + u @ (dv_t - _DVS_DZ)
     ddn = inv_c * (v_t @ du + u @ dv_t)
     rho_dot = num / dn
     return rho, drho, rho_dot, (dnum - rho_dot * ddn) / dn
 
 
-def _ground(x_sc, station: Station, et: float, light_time: bool, acceleration, dut1: float, earth=None):
+def _ground(x_sc, station: Station, et: float, light_time: bool, acceleration, dut1: float, earth=None,
+            geometry: StationGeometry | None = None):
     x = np.asarray(x_sc, dtype=float)
-    st, dst = station_state_and_jacobian(station, et, dut1, earth)
+    if geometry is not None:
+        st, dst = geometry.state, geometry.jacobian
+    else:
+        st, dst = station_state_and_jacobian(station, et, dut1, earth)
     accel = np.zeros(3) if acceleration is None else np.asarray(acceleration, dtype=float)
     return _link(x, st, 1.0 / C_LIGHT if light_time else 0.0, accel), dst
 
 
 def station_range(x_sc: np.ndarray, station: Station, et: float, *, light_time: bool = False,
                   acceleration: np.ndarray | None = None, bias: float = 0.0,
-                  dut1: float = 0.0, earth: tuple[np.ndarray, np.ndarray] | None = None) -> Measurement:
+                  dut1: float = 0.0, earth: tuple[np.ndarray, np.ndarray] | None = None,
+                  geometry: StationGeometry | None = None) -> Measurement:
     """Range (km) from a ground station to the spacecraft at reception time `et` (TRAKS A).
 
     `x_sc`: spacecraft ICRF state relative to the Earth's centre at `et`. Without light time,
@@ -243,13 +302,14 @@ def station_range(x_sc: np.ndarray, station: Station, et: float, *, light_time: 
     geocentric frame, which is locally inertial. Station partials: d rho/d(r_s, v_s) chained with
     ``station_state_and_jacobian`` (STAPRL).
     """
-    (rho, drho, _, _), dst = _ground(x_sc, station, et, light_time, acceleration, dut1, earth)
+    (rho, drho, _, _), dst = _ground(x_sc, station, et, light_time, acceleration, dut1, earth, geometry)
     return _measurement(rho, drho[:6], {"station": (drho[6:] @ dst, station.names)}, bias)
 
 
 def station_range_rate(x_sc: np.ndarray, station: Station, et: float, *, light_time: bool = False,
                        acceleration: np.ndarray | None = None, bias: float = 0.0,
-                       dut1: float = 0.0, earth: tuple[np.ndarray, np.ndarray] | None = None) -> Measurement:
+                       dut1: float = 0.0, earth: tuple[np.ndarray, np.ndarray] | None = None,
+                       geometry: StationGeometry | None = None) -> Measurement:
     """Range-rate (km/s) seen by a ground station at reception time `et` (TRAKS B).
 
     Without light time rho_dot = rho_vec . rho_vec_dot / rho, with d/dr = rho_vec_dot/rho -
@@ -258,7 +318,7 @@ def station_range_rate(x_sc: np.ndarray, station: Station, et: float, *, light_t
     rho_dot = u.(v_t - v_s) / (1 + u.v_t/c) with v_t = v - tau a, and its exact partials for the model of
     ``station_range``.
     """
-    (_, _, rdot, drdot), dst = _ground(x_sc, station, et, light_time, acceleration, dut1, earth)
+    (_, _, rdot, drdot), dst = _ground(x_sc, station, et, light_time, acceleration, dut1, earth, geometry)
     return _measurement(rdot, drdot[:6], {"station": (drdot[6:] @ dst, station.names)}, bias)
 
 

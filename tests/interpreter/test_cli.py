@@ -286,7 +286,8 @@ def test_numerical_failures_are_reported_results(tmp_path):
     assert r.returncode == 3, r.stderr
     summary = json.loads((tmp_path / "o" / "summary.json").read_text())
     assert summary["status"] == "failed"
-    assert "soi_entry(Moon) not reached within the mission's max_duration (20 d)" in summary["failure"]["message"]
+    message = summary["failure"]["message"]
+    assert "soi_entry(Moon) not met by 2026-03-21T00:00:00.000Z" in message and "max_duration (20 d)" in message
     assert summary["failure"]["utc"].startswith("2026-03-21")
     inside = tmp_path / "inside.mis"
     inside.write_text('mission "in" {\n  epoch 2026-03-01T00:00:00 UTC\n}\n'

@@ -213,10 +213,10 @@ def test_an_unknown_scan_name_and_a_file_without_scans(tmp_path):
 
 
 def test_the_shipped_scans_check_value_by_value():
-    for name in ("raeb_scans", "raeb_execution_scans"):
+    for name, count in (("raeb_scans", 3), ("raeb_execution_scans", 2), ("raeb_retro_scan", 1)):
         checked = check_file(ROOT / "scenarios" / "raeb" / f"{name}.mis")
         assert checked.ok, checked.diagnostics
-        assert len(file_scans(checked)) == 2
+        assert len(file_scans(checked)) == count
         assert scan_values(checked) == []
 
 

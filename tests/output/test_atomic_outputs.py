@@ -131,7 +131,8 @@ def test_montecarlo_workers_die_with_their_parent_and_release_its_stdout(tmp_pat
     )
     kids: list[int] = []
     try:
-        wait_for(lambda: len(children(p.pid)) >= 3, 120, "the pool (two workers and the resource tracker)")
+        # the two workers (forked on Linux, so without spawn's resource tracker; executor.start_method)
+        wait_for(lambda: len(children(p.pid)) >= 2, 120, "the pool's two workers")
         kids = children(p.pid)
         p.send_signal(signal.SIGKILL)
         p.wait(30)

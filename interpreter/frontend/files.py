@@ -16,16 +16,20 @@ gives is read only if
 
 A name outside the roots is refused before anything is looked up, so that a scenario cannot
 even learn whether a file outside exists. The messages name the file and the rule, never the
-file's content. Pure Python, no state: a `FilePolicy` is a value the caller passes down.
+file's content (`read_named`: the one way a scenario's OPM, TDM or gravity file is read and its
+errors reported). Pure Python, no state: a `FilePolicy` is a value the caller passes down.
 """
 
 from __future__ import annotations
 
 import os
 import stat
-from collections.abc import Iterable
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
+
+from mis.grammar.diagnostics import Diagnostic, Span
 
 MAX_BYTES = 16 * 1024 * 1024  # the largest file a scenario reads (and the largest scenario file)
 CLI_GRANT = "grant a folder with `--allow-read DIR` (mis check, run, export)"
@@ -88,6 +92,32 @@ class FilePolicy:
         except UnicodeDecodeError as ex:
             raise FileRefused(f"{name} is not {_a(what)}: not UTF-8 text (byte {ex.start})",
                               reason="encoding") from None
+
+
+def read_named(policy: FilePolicy, name: str, what: str, span: Span | None, code: str,
+               parse: Callable[[str], Any], errors: type[Exception], diags: list[Diagnostic],
+               file_what: str | None = None) -> tuple[Any, str] | None:
+    """The file a scenario names, read under `policy` and parsed by `parse(text)`: (parsed, text),
+    or None with a diagnostic at `span` (code `code`) for a refusal or for the parse errors
+    (`errors`, whose `issues` carry line, column and message), naming the file, lines and
+    columns, never its content. `what` names the format ("OPM", "TDM"); `file_what` the file
+    in a refusal (default "WHAT file")."""
+    try:
+        text = policy.read_text(name, file_what or f"{what} file")
+    except FileRefused as ex:
+        hints = ex.hints
+        if ex.reason == "missing":
+            hints = (f"looked for {(policy.folder / name).resolve()} (relative to the scenario's folder)",)
+        diags.append(Diagnostic(ex.message, span, code=code, hints=hints))
+        return None
+    try:
+        return parse(text), text
+    except errors as ex:
+        issues = ex.issues  # type: ignore[attr-defined]
+        n = len(issues)
+        diags.append(Diagnostic(f"{name} is not a usable {what}: {n} problem{'s' if n > 1 else ''}", span,
+                                code=code, hints=tuple(f"{name}:{i.line}:{i.column}: {i.message}" for i in issues)))
+        return None
 
 
 def read_regular(path: Path, name: str, what: str = "file", max_bytes: int = MAX_BYTES) -> bytes:

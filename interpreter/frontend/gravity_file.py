@@ -12,7 +12,7 @@ content). `gravity degree N` without a file takes the shipped GL0660B (degree <=
 from __future__ import annotations
 
 from mis.grammar.diagnostics import Diagnostic
-from mis.interpreter.frontend.files import FilePolicy, FileRefused
+from mis.interpreter.frontend.files import FilePolicy, read_named
 from mis.interpreter.frontend.model.scenario import GravityDecl, Scenario
 from mis.stdlib import gravity_field
 
@@ -35,20 +35,7 @@ def _field(g: GravityDecl, policy: FilePolicy, diags: list[Diagnostic]) -> gravi
                                                            '`gravity "field.tab" degree 20`',)))
             return None
         return gravity_field.shipped(g.degree)
-    span = g.span_of("file")
-    try:
-        text = policy.read_text(g.file, "gravity field file")
-    except FileRefused as ex:
-        hints = ex.hints
-        if ex.reason == "missing":
-            hints = (f"looked for {(policy.folder / g.file).resolve()} (relative to the scenario's folder)",)
-        diags.append(Diagnostic(ex.message, span, code="gravity", hints=hints))
-        return None
-    try:
-        return gravity_field.read_shadr(text, g.file, g.degree)
-    except gravity_field.ShadrError as ex:
-        n = len(ex.issues)
-        diags.append(Diagnostic(f"{g.file} is not a usable SHADR gravity field: {n} problem{'s' if n > 1 else ''}",
-                                span, code="gravity",
-                                hints=tuple(f"{g.file}:{i.line}:{i.column}: {i.message}" for i in ex.issues)))
-        return None
+    got = read_named(policy, g.file, "SHADR gravity field", g.span_of("file"), "gravity",
+                     lambda text: gravity_field.read_shadr(text, g.file, g.degree), gravity_field.ShadrError, diags,
+                     file_what="gravity field file")
+    return None if got is None else got[0]

@@ -16,7 +16,7 @@ from __future__ import annotations
 import math
 
 from mis.grammar.diagnostics import Diagnostic, Span
-from mis.interpreter.frontend.files import FilePolicy, FileRefused
+from mis.interpreter.frontend.files import FilePolicy, read_named
 from mis.interpreter.frontend.graph import build
 from mis.interpreter.frontend.model.scenario import CartesianState, InitialEvent, OpmState, Scenario
 from mis.interpreter.frontend.model.types import Covariance, Epoch, TimeSpec
@@ -75,24 +75,8 @@ def _resolved(e: InitialEvent, policy: FilePolicy, event_et: float | None,
 
 def _read(file: str, policy: FilePolicy, span: Span | None,
           diags: list[Diagnostic]) -> tuple[Opm, str] | None:
-    """The message a scenario names, read under its file policy (interpreter/frontend/files.py); a
-    problem is a diagnostic naming the file, lines and columns, never the file's content."""
-    try:
-        text = policy.read_text(file, "OPM file")
-    except FileRefused as ex:
-        hints = ex.hints
-        if ex.reason == "missing":
-            hints = (f"looked for {(policy.folder / file).resolve()} (relative to the scenario's folder)",)
-        diags.append(Diagnostic(ex.message, span, code="opm", hints=hints))
-        return None
-    try:
-        return read_opm(text, file), text
-    except OpmError as ex:
-        n = len(ex.issues)
-        diags.append(Diagnostic(f"{file} is not a usable OPM: {n} problem{'s' if n > 1 else ''}", span,
-                                code="opm", hints=tuple(f"{file}:{i.line}:{i.column}: {i.message}"
-                                                        for i in ex.issues)))
-        return None
+    """The message a scenario names, read under its file policy (files.read_named)."""
+    return read_named(policy, file, "OPM", span, "opm", lambda text: read_opm(text, file), OpmError, diags)
 
 
 def _usable(opm: Opm, text: str, file: str, span: Span | None, diags: list[Diagnostic]) -> float | None:

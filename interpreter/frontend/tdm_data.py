@@ -19,7 +19,7 @@ from __future__ import annotations
 from typing import NamedTuple
 
 from mis.grammar.diagnostics import Diagnostic
-from mis.interpreter.frontend.files import FilePolicy, FileRefused
+from mis.interpreter.frontend.files import FilePolicy, read_named
 from mis.interpreter.frontend.graph import build
 from mis.interpreter.frontend.model.scenario import Scenario, Schedule
 from mis.stdlib.tdm import Segment, TdmError, read_tdm
@@ -65,21 +65,10 @@ def _observations(sched: Schedule, policy: FilePolicy, span: tuple[float, float]
                   diags: list[Diagnostic]) -> list[Tracked]:
     where = sched.span_of("file")
     file = sched.file or ""
-    try:
-        text = policy.read_text(file, "TDM file")
-    except FileRefused as ex:
-        hints = ex.hints
-        if ex.reason == "missing":
-            hints = (f"looked for {(policy.folder / file).resolve()} (relative to the scenario's folder)",)
-        diags.append(Diagnostic(ex.message, where, code="tdm", hints=hints))
+    got = read_named(policy, file, "TDM", where, "tdm", read_tdm, TdmError, diags)
+    if got is None:
         return []
-    try:
-        message = read_tdm(text)
-    except TdmError as ex:
-        n = len(ex.issues)
-        diags.append(Diagnostic(f"{file} is not a usable TDM: {n} problem{'s' if n > 1 else ''}", where, code="tdm",
-                                hints=tuple(f"{file}:{i.line}:{i.column}: {i.message}" for i in ex.issues)))
-        return []
+    message = got[0]
     declared = {(m.plugin, getattr(m, "station", None)) for m in sched.measurements}
     problems: list[str] = []
     out: list[Tracked] = []
